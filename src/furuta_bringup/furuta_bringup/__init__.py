@@ -1,0 +1,1 @@
+"""The furuta command: runs, scenarios, recording, analysis and the demo."""

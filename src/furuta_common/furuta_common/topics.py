@@ -1,0 +1,21 @@
+"""Topic names (the first two fixed by CONTRACT.md) and message layouts (no rclpy)."""
+
+#: sensor_msgs/JointState: name ['arm', 'pendulum'], position [phi, theta]
+#: (theta 0 upright, wrapped to (-pi, pi]), velocity [phi_dot, theta_dot].
+JOINT_STATES = "/furuta/joint_states"
+#: std_msgs/Float64MultiArray: data[0] = u (seed units, compensation
+#: included); data[1] = header stamp (s) of the state sample it answers.
+COMMAND = "/furuta/command"
+#: std_msgs/Float64 (sim seconds): a lockstep plant does not publish a sample
+#: at or after this time until the value is raised (scenario timing).
+SIM_HOLD_UNTIL = "/furuta/sim/hold_until"
+#: sensor_msgs/JointState: the simulated plant's true (noise-free) state.
+SIM_TRUE_STATE = "/furuta/sim/true_state"
+#: std_msgs/Float64MultiArray: the simulated plant's status, SIM_STATUS_LAYOUT.
+SIM_STATUS = "/furuta/sim/status"
+
+JOINT_NAMES = ("arm", "pendulum")
+
+#: data layout of SIM_STATUS.
+SIM_STATUS_LAYOUT = ("applied_input", "command", "arm_stuck", "pendulum_stuck",
+                     "refused_commands", "lockstep_timeouts")

@@ -1,0 +1,1 @@
+"""Energy swing-up and LQR balance controller for the Furuta pendulum."""

@@ -1,0 +1,1 @@
+"""Hardware driver node for a real Furuta pendulum rig."""

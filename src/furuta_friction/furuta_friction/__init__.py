@@ -1,0 +1,1 @@
+"""RLS friction estimator for adaptive friction compensation of the Furuta pendulum."""

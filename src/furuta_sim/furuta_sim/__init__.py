@@ -1,0 +1,1 @@
+"""Furuta pendulum plant model, effects and the simulated plant node."""

@@ -1,0 +1,206 @@
+"""The plant's non-ideal effects as composable parts (no rclpy).
+
+Every effect is a small frozen dataclass with named parameters; a
+:class:`PlantEffects` holds one of each, and a part at its neutral values
+(all zeros, gain 1) leaves the ideal rigid-body model untouched. Torques are
+in the seed's input units ("u units"): a value f acts on its joint as the
+torque ``g * f`` N m, the same scale as the command, so that friction and the
+RLS estimate of eq. 16 are directly comparable.
+
+The parts, and where they act:
+
+* :class:`JointFriction` (arm and pendulum joints): Coulomb, viscous, a
+  constant direction-dependent offset (eq. 18-19) and stiction with a
+  Stribeck curve; integrated as stick-slip by :mod:`furuta_sim.plant`.
+* :class:`ArmSpring`: a position-dependent arm torque (an encoder cable).
+* :class:`Actuator`: input gain, dead zone, saturation and a delay of whole
+  samples, applied to the command in that order after the delay.
+* :class:`Sensors`: offsets, Gaussian noise (the seed's sigmas by default)
+  and encoder quantisation of the measured state.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Tuple
+
+import numpy as np
+
+from .model import State, wrap_angle
+
+#: Standard deviations of the seed's measurement noise, section 8.4:
+#: (theta rad, theta_dot rad/s, phi rad, phi_dot rad/s).
+SEED_NOISE_SIGMA: Tuple[float, float, float, float] = (0.209e-3, 3.847e-3, 2.282e-3, 1.585e-3)
+
+
+@dataclass(frozen=True)
+class JointFriction:
+    """Friction on one joint, in u units (torque g * f N m).
+
+    While sliding with velocity v the friction is
+
+        f(v) = sign(v) * (fc + (fs - fc) exp(-(v / vs)^2)) + fv v + fo
+
+    and while stuck it is whatever holds the joint, up to the breakaway band
+    ``[fo - max(fs, fc), fo + max(fs, fc)]``.
+
+    Parameters
+    ----------
+    coulomb : float
+        Coulomb level fc, u.
+    viscous : float
+        Viscous coefficient fv, u per rad/s.
+    offset : float
+        Constant offset fo, u: friction of fc + fo moving forwards and fc - fo
+        backwards (the seed's direction dependence, eq. 18).
+    stiction : float
+        Breakaway level fs, u; has effect when above ``coulomb``.
+    stribeck_velocity : float
+        Velocity vs over which friction falls from fs to fc, rad/s.
+    """
+
+    coulomb: float = 0.0
+    viscous: float = 0.0
+    offset: float = 0.0
+    stiction: float = 0.0
+    stribeck_velocity: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("coulomb", "viscous", "stiction"):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f"friction {name} = {getattr(self, name)} must be >= 0")
+        if self.stribeck_velocity <= 0.0:
+            raise ValueError("stribeck_velocity must be > 0")
+
+    @property
+    def static_level(self) -> float:
+        """Half-width of the breakaway band, max(fs, fc), u."""
+        return max(self.stiction, self.coulomb)
+
+    @property
+    def is_dry(self) -> bool:
+        """``True`` when the joint can stick (a Coulomb or stiction level)."""
+        return self.static_level > 0.0
+
+    def sliding(self, velocity: float, direction: int) -> float:
+        """Friction while sliding in ``direction`` (+1 or -1) at ``velocity`` rad/s, u."""
+        level = self.coulomb
+        if self.stiction > self.coulomb:
+            ratio = velocity / self.stribeck_velocity
+            level += (self.stiction - self.coulomb) * math.exp(-ratio * ratio)
+        return direction * level + self.viscous * velocity + self.offset
+
+    def at(self, velocity: float) -> float:
+        """Sliding friction at ``velocity`` with the direction from its sign (0 at rest), u."""
+        direction = (velocity > 0.0) - (velocity < 0.0)
+        return self.sliding(velocity, direction) if direction else self.offset
+
+    def holds(self, required: float) -> bool:
+        """Whether a holding friction of ``required`` u lies inside the breakaway band."""
+        return abs(required - self.offset) <= self.static_level
+
+
+@dataclass(frozen=True)
+class ArmSpring:
+    """A position-dependent arm torque -k (phi - phi0), u.
+
+    Parameters
+    ----------
+    stiffness : float
+        k, u per rad.
+    neutral : float
+        phi0, rad.
+    """
+
+    stiffness: float = 0.0
+    neutral: float = 0.0
+
+    def torque(self, phi: float) -> float:
+        """Spring torque on the arm at ``phi`` rad, u."""
+        return -self.stiffness * (phi - self.neutral)
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """What happens to the command between the controller and the arm.
+
+    Parameters
+    ----------
+    gain : float
+        Multiplies the command (an amplifier's gain error), dimensionless.
+    deadzone : float
+        Half-width w of a dead zone: ``|u| <= w`` gives 0, beyond it
+        ``u - w sign(u)``, u.
+    limit : float
+        Saturation of the applied command, u; ``inf`` for none.
+    delay_samples : int
+        Whole samples between a command's arrival and its effect.
+    """
+
+    gain: float = 1.0
+    deadzone: float = 0.0
+    limit: float = math.inf
+    delay_samples: int = 0
+
+    def __post_init__(self) -> None:
+        if self.deadzone < 0.0 or self.limit <= 0.0 or self.delay_samples < 0:
+            raise ValueError("actuator deadzone >= 0, limit > 0 and delay_samples >= 0 required")
+
+    def shape(self, u: float) -> float:
+        """The applied command for a (delayed) command ``u``, u."""
+        u = self.gain * u
+        if self.deadzone > 0.0:
+            if abs(u) <= self.deadzone:
+                u = 0.0
+            else:
+                u -= math.copysign(self.deadzone, u)
+        return min(max(u, -self.limit), self.limit)
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Measurement of the state: offset, noise, then quantisation.
+
+    Parameters
+    ----------
+    noise_sigma : tuple of 4 float
+        Standard deviations for (theta, theta_dot, phi, phi_dot), rad and rad/s.
+    offset_theta, offset_phi : float
+        Constant errors of the measured angles, rad (an imperfect upright
+        calibration, the seed's suspect).
+    counts_theta, counts_phi : int
+        Encoder counts per revolution; 0 for an analog sensor (no quantisation).
+    """
+
+    noise_sigma: Tuple[float, float, float, float] = SEED_NOISE_SIGMA
+    offset_theta: float = 0.0
+    offset_phi: float = 0.0
+    counts_theta: int = 0
+    counts_phi: int = 0
+
+    def measure(self, x: State, rng: np.random.Generator) -> State:
+        """The measured (theta wrapped to (-pi, pi], theta_dot, phi, phi_dot)."""
+        theta, theta_dot, phi, phi_dot = x
+        s_th, s_thd, s_ph, s_phd = self.noise_sigma
+        noise = rng.standard_normal(4)
+        theta = _quantise(theta + self.offset_theta + s_th * noise[0], self.counts_theta)
+        phi = _quantise(phi + self.offset_phi + s_ph * noise[2], self.counts_phi)
+        return (wrap_angle(theta), theta_dot + s_thd * noise[1], phi, phi_dot + s_phd * noise[3])
+
+
+def _quantise(angle: float, counts_per_rev: int) -> float:
+    if counts_per_rev <= 0:
+        return angle
+    step = 2.0 * math.pi / counts_per_rev
+    return round(angle / step) * step
+
+
+@dataclass(frozen=True)
+class PlantEffects:
+    """One of each effect; the defaults are the ideal plant with the seed's noise."""
+
+    arm_friction: JointFriction = field(default_factory=JointFriction)
+    pendulum_friction: JointFriction = field(default_factory=JointFriction)
+    spring: ArmSpring = field(default_factory=ArmSpring)
+    actuator: Actuator = field(default_factory=Actuator)
+    sensors: Sensors = field(default_factory=Sensors)

@@ -1,0 +1,209 @@
+"""The simulated plant node: the plant on the graph, in real time or lockstep.
+
+Topics
+------
+publishes ``/furuta/joint_states`` (one sample per period h, CONTRACT.md),
+``/furuta/sim/true_state`` (noise-free state, same layout),
+``/furuta/sim/status`` (``SIM_STATUS_LAYOUT``) and, in lockstep, ``/clock``;
+subscribes ``/furuta/command`` and ``/furuta/sim/hold_until``.
+
+Clocks
+------
+``realtime``
+    A wall timer at h. Each tick integrates one period with the newest
+    command (zero-order hold) and publishes the new sample, stamped with the
+    wall time of the tick.
+``lockstep``
+    Simulated time, published on ``/clock``. After publishing sample k the
+    node waits for the command answering it (``data[1]`` equal to the
+    sample's stamp; a command without ``data[1]`` counts as the answer),
+    then integrates one period and publishes sample k + 1. If no answer comes
+    within ``lockstep_timeout_s`` (wall time) it advances with the last
+    command held and counts a timeout. It starts when the first command
+    arrives, re-publishing sample 0 every 0.1 s until then, so a run does not
+    depend on start-up order and is repeatable for a given seed.
+
+Safety
+------
+A non-finite command is refused and logged; the plant then holds u = 0.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Optional
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from furuta_common import msgs, topics
+from furuta_common.node_main import run_node
+from furuta_common.qos import CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, STATUS_QOS
+from furuta_common.ros_params import NodeParameters
+
+from .model import wrap_angle
+from .plant import Plant
+from .plant_params import PLANT_TABLE, effects_from_values, plant_from_values
+
+_STAMP_TOLERANCE_S = 1e-6
+_START_REPUBLISH_S = 0.1
+
+
+class SimPlantNode(Node):
+    """The plant node (see module docstring)."""
+
+    def __init__(self, node_name: str = PLANT_TABLE.node) -> None:
+        super().__init__(node_name)
+        self.params: NodeParameters[dict] = NodeParameters(
+            self, PLANT_TABLE, prepare=self._prepare, apply=self._apply)
+        values = self.params.values
+        self.plant: Plant = plant_from_values(values)
+        self.lockstep = values["clock_mode"] == "lockstep"
+        self._h_ns = _period_ns(values["sample_period_s"])
+        self._t_ns = 0
+        self._command = 0.0
+        self._answered = False
+        self._started = False
+        self._wait_since = time.monotonic()
+        self._hold_until = 0.0 if values["start_held"] else -math.inf
+        self._held = False
+        self.refused_commands = 0
+        self._last_sample: Optional[JointState] = None
+        self.lockstep_timeouts = 0
+
+        self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, CONTROL_QOS)
+        self._true_pub = self.create_publisher(JointState, topics.SIM_TRUE_STATE, STATUS_QOS)
+        self._status_pub = self.create_publisher(Float64MultiArray, topics.SIM_STATUS, STATUS_QOS)
+        self.create_subscription(Float64MultiArray, topics.COMMAND, self._on_command, CONTROL_QOS)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        if self.lockstep:
+            self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+            self.create_subscription(Float64, topics.SIM_HOLD_UNTIL, self._on_hold, LATCHED_QOS)
+            # Checks timeouts and start-up re-publishing; wall time on purpose.
+            self._timer = self.create_timer(0.005, self._lockstep_watch)
+            self._publish_sample()
+        else:
+            self._timer = self.create_timer(values["sample_period_s"], self._realtime_tick)
+        self.get_logger().info(
+            f"plant up: {values['clock_mode']}, h = {values['sample_period_s']} s, "
+            f"seed {values['seed']}")
+
+    # -------------------------------------------------------------- parameters
+    @staticmethod
+    def _prepare(values: dict) -> dict:
+        effects_from_values(values)  # raises ValueError on an inconsistent set
+        return values
+
+    def _apply(self, values: dict, changed: set[str]) -> None:
+        self.plant.configure(effects_from_values(values), h=values["sample_period_s"],
+                             substeps=values["substeps"])
+        if "sample_period_s" in changed:
+            self._h_ns = _period_ns(values["sample_period_s"])
+            if not self.lockstep:
+                self._timer.cancel()
+                self.destroy_timer(self._timer)
+                self._timer = self.create_timer(values["sample_period_s"], self._realtime_tick)
+
+    # -------------------------------------------------------------- callbacks
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            u, stamp = msgs.read_command(msg)
+        except ValueError as exc:
+            self._refuse(str(exc))
+            return
+        if not math.isfinite(u):
+            self._refuse(f"non-finite command {u}")
+            u = 0.0
+        if self.lockstep:
+            if stamp is not None and abs(stamp - self._t_ns * 1e-9) > _STAMP_TOLERANCE_S:
+                return  # answers an older sample (a re-published one): ignore
+            self._command = u
+            if not self._held:
+                self._started = True
+                self._step_and_publish()
+        else:
+            self._command = u
+
+    def _refuse(self, reason: str) -> None:
+        self.refused_commands += 1
+        self._command = 0.0
+        self.get_logger().error(f"command refused ({reason}); holding u = 0",
+                                throttle_duration_sec=1.0)
+
+    def _on_hold(self, msg: Float64) -> None:
+        self._hold_until = msg.data if math.isfinite(msg.data) else math.inf
+        if self._held and self._t_ns * 1e-9 < self._hold_until - _STAMP_TOLERANCE_S:
+            self._held = False
+            self._publish_sample()
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.plant.reset(self.params["initial_state"])
+        self._command = 0.0
+        response.success = True
+        response.message = f"plant reset to {list(self.params['initial_state'])}"
+        self.get_logger().info(response.message)
+        return response
+
+    def _realtime_tick(self) -> None:
+        self.plant.step(self._command)
+        self._t_ns = self.get_clock().now().nanoseconds
+        self._publish_state()
+
+    def _lockstep_watch(self) -> None:
+        if self._held:
+            return
+        waited = time.monotonic() - self._wait_since
+        if not self._started:
+            if waited > _START_REPUBLISH_S and self._last_sample is not None:
+                # The same message again: no new noise draw, so the run stays repeatable.
+                self._state_pub.publish(self._last_sample)
+                self._wait_since = time.monotonic()
+        elif waited > self.params["lockstep_timeout_s"]:
+            self.lockstep_timeouts += 1
+            self.get_logger().warning(
+                f"no command for t = {self._t_ns * 1e-9:.3f} s within "
+                f"{self.params['lockstep_timeout_s']} s: advancing with u = {self._command}",
+                throttle_duration_sec=1.0)
+            self._step_and_publish()
+
+    # ---------------------------------------------------------------- helpers
+    def _step_and_publish(self) -> None:
+        self.plant.step(self._command)
+        self._t_ns += self._h_ns
+        self._publish_sample()
+
+    def _publish_sample(self) -> None:
+        """Lockstep: publish /clock, then the sample unless a hold stops it here."""
+        self._clock_pub.publish(Clock(clock=msgs.time_msg(self._t_ns)))
+        if self._t_ns * 1e-9 >= self._hold_until - _STAMP_TOLERANCE_S:
+            self._held = True
+            return
+        self._publish_state()
+
+    def _publish_state(self) -> None:
+        self._wait_since = time.monotonic()
+        self._last_sample = msgs.joint_state(self._t_ns, self.plant.measure())
+        self._state_pub.publish(self._last_sample)
+        theta, theta_dot, phi, phi_dot = self.plant.state
+        self._true_pub.publish(msgs.joint_state(self._t_ns, (wrap_angle(theta), theta_dot,
+                                                              phi, phi_dot)))
+        stuck_pend, stuck_arm = self.plant.stuck
+        self._status_pub.publish(msgs.float_array(
+            (self.plant.applied_input, self._command, stuck_arm, stuck_pend,
+             self.refused_commands, self.lockstep_timeouts), topics.SIM_STATUS_LAYOUT))
+
+
+def _period_ns(h: float) -> int:
+    return int(round(h * 1e9))
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Entry point of ``furuta_sim_plant`` (``ros2 run furuta_sim plant``)."""
+    return run_node(SimPlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

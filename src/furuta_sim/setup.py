@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = 'furuta_sim'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Furuta developers',
+    maintainer_email='dev@furuta.invalid',
+    description='Furuta pendulum plant model, effects and the simulated plant node.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'furuta_sim_plant = furuta_sim.plant_node:main'
+        ],
+    },
+)
