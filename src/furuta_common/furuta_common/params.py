@@ -131,7 +131,9 @@ class ParamSpec:
 
 
 def _fmt(bound: Optional[float], missing: str = "inf") -> str:
-    return missing if bound is None else f"{bound:g}"
+    if bound is None:
+        return missing
+    return str(int(bound)) if float(bound).is_integer() else f"{bound:g}"
 
 
 @dataclass(frozen=True)
@@ -224,13 +226,22 @@ class ParamTable:
                 target = target.setdefault(group, {})
             target[leaf] = values[spec.name]
         doc = {node or self.node: {"ros__parameters": nested}}
-        body = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+        body = yaml.dump(doc, Dumper=_ParamDumper, sort_keys=False, default_flow_style=False)
         return (header + "\n" if header else "") + body
 
     def comments(self) -> str:
         """A YAML comment block documenting every row (description, unit, range)."""
         lines = [f"# {s.name}: {s.describe()}" for s in self.specs]
         return "\n".join(lines)
+
+
+class _ParamDumper(yaml.SafeDumper):
+    """Block style for groups, flow style for number lists ([a, b, c])."""
+
+
+_ParamDumper.add_representer(
+    list, lambda dumper, data: dumper.represent_sequence(
+        "tag:yaml.org,2002:seq", data, flow_style=True))
 
 
 def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -68,7 +68,7 @@ class SimPlantNode(Node):
         self._answered = False
         self._started = False
         self._wait_since = time.monotonic()
-        self._hold_until = 0.0 if values["start_held"] else -math.inf
+        self._hold_until = 0.0 if values["start_held"] else math.inf
         self._held = False
         self.refused_commands = 0
         self._last_sample: Optional[JointState] = None

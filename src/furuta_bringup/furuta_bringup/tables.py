@@ -1,0 +1,15 @@
+"""Every node's parameter table, by node name (the source of params/*.yaml)."""
+from __future__ import annotations
+
+from furuta_common.params import ParamTable
+from furuta_sim.plant_params import PLANT_TABLE
+
+TABLES: dict[str, ParamTable] = {t.node: t for t in (PLANT_TABLE,)}
+
+
+def defaults_yaml(table: ParamTable) -> str:
+    """The generated defaults file of one node, with its documentation as comments."""
+    header = (f"# Defaults of the {table.node} node, generated from its parameter table by\n"
+              f"# `furuta params --write params`; do not edit, override in another file.\n"
+              + table.comments())
+    return table.to_yaml(header=header)

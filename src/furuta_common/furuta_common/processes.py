@@ -1,0 +1,137 @@
+"""Starting nodes as separate processes and stopping them reliably (no rclpy).
+
+Each node runs in its own process group, and asks the kernel to kill it if
+its parent dies (``PR_SET_PDEATHSIG``), so that neither a crashed ``furuta
+run`` nor a failed test leaves a process behind. Stopping escalates:
+SIGINT (rclpy's clean shutdown), then SIGTERM, then SIGKILL of the group.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Mapping, Optional, Sequence
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    try:
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    except OSError:
+        pass
+
+
+def ros_environment(domain_id: int, *, base: Optional[Mapping[str, str]] = None,
+                    localhost_only: bool = True) -> dict[str, str]:
+    """An environment for nodes on their own ROS domain, discovery on this host only."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    if localhost_only:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+@dataclass
+class NodeProcess:
+    """One started node process."""
+
+    name: str
+    argv: list[str]
+    popen: subprocess.Popen
+    log_path: Optional[Path] = None
+
+    @property
+    def running(self) -> bool:
+        """Whether the process is still alive."""
+        return self.popen.poll() is None
+
+    def signal_group(self, sig: int) -> None:
+        """Send ``sig`` to the process's whole group (ignored if it is gone)."""
+        try:
+            os.killpg(self.popen.pid, sig)
+        except ProcessLookupError:
+            pass
+
+    def log_tail(self, lines: int = 20) -> str:
+        """The last lines of the process's log, if it has one."""
+        if self.log_path is None or not self.log_path.exists():
+            return ""
+        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+
+
+@dataclass
+class ProcessGroup:
+    """Processes started together and stopped together (a context manager).
+
+    Parameters
+    ----------
+    env : mapping
+        Environment of every process (see :func:`ros_environment`).
+    log_dir : path, optional
+        Where each process's stdout and stderr go, as ``<name>.log``; if
+        omitted they are inherited.
+    """
+
+    env: Mapping[str, str]
+    log_dir: Optional[Path] = None
+    processes: list[NodeProcess] = field(default_factory=list)
+
+    def __enter__(self) -> "ProcessGroup":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def start(self, name: str, argv: Sequence[str]) -> NodeProcess:
+        """Start ``argv`` as a new process called ``name``."""
+        log_path = None
+        out = None
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            log_path = self.log_dir / f"{name}.log"
+            out = open(log_path, "wb")
+        try:
+            popen = subprocess.Popen(list(argv), env=dict(self.env), stdin=subprocess.DEVNULL,
+                                     stdout=out, stderr=subprocess.STDOUT if out else None,
+                                     start_new_session=True, preexec_fn=_die_with_parent)
+        finally:
+            if out is not None:
+                out.close()
+        proc = NodeProcess(name=name, argv=list(argv), popen=popen, log_path=log_path)
+        self.processes.append(proc)
+        return proc
+
+    def start_python(self, name: str, module: str, args: Sequence[str] = ()) -> NodeProcess:
+        """Start ``python -m module args`` with this interpreter."""
+        return self.start(name, [sys.executable, "-m", module, *args])
+
+    def failed(self) -> list[NodeProcess]:
+        """Processes that have already exited."""
+        return [p for p in self.processes if not p.running]
+
+    def stop(self, *, grace_s: float = 5.0) -> dict[str, int]:
+        """Stop every process: SIGINT, then SIGTERM, then SIGKILL; return exit codes."""
+        for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0),
+                            (signal.SIGKILL, 2.0)):
+            alive = [p for p in self.processes if p.running]
+            if not alive:
+                break
+            for proc in alive:
+                proc.signal_group(sig)
+            deadline = time.monotonic() + wait_s
+            for proc in alive:
+                try:
+                    proc.popen.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        for proc in self.processes:
+            proc.signal_group(signal.SIGKILL)  # anything the node itself started
+        return {p.name: p.popen.returncode for p in self.processes}
