@@ -9,8 +9,9 @@
 #     seed's notes give for its rig (0.03-0.05), at the low end so that a
 #     swing-up with |u| <= 0.5 keeps a wide margin. With the seed-like LQR
 #     (Q = diag(1, 0.1, 15, 0.1), R = 1, h = 10 ms) it gives an arm limit
-#     cycle of about 0.03 rad peak to peak and an arm RMS about 7x that of the
-#     frictionless plant with the same noise (test_seed_like_plant.py).
+#     cycle of about 0.03 rad peak to peak and an arm RMS about 6.5x that of the
+#     frictionless plant with the same noise (6.2-6.6x over seeds 1-5,
+#     test/test_seed_like_plant.py).
 #   viscous 0.002 u/(rad/s): small, as the seed found (fig. 8b).
 #   offset 0.003: the seed's direction dependence (fig. 2): 0.033 forwards,
 #     0.027 backwards.
