@@ -67,9 +67,11 @@ class JointFriction:
 
     def __post_init__(self) -> None:
         for name in ("coulomb", "viscous", "stiction"):
-            if getattr(self, name) < 0.0:
+            if not getattr(self, name) >= 0.0:       # also refuses NaN
                 raise ValueError(f"friction {name} = {getattr(self, name)} must be >= 0")
-        if self.stribeck_velocity <= 0.0:
+        if not math.isfinite(self.offset):
+            raise ValueError(f"friction offset = {self.offset} must be finite")
+        if not (self.stribeck_velocity > 0.0 and math.isfinite(self.stribeck_velocity)):
             raise ValueError("stribeck_velocity must be > 0")
 
     @property
@@ -143,8 +145,10 @@ class Actuator:
     delay_samples: int = 0
 
     def __post_init__(self) -> None:
-        if self.deadzone < 0.0 or self.limit <= 0.0 or self.delay_samples < 0:
-            raise ValueError("actuator deadzone >= 0, limit > 0 and delay_samples >= 0 required")
+        if not (self.deadzone >= 0.0 and self.limit > 0.0 and self.delay_samples >= 0
+                and math.isfinite(self.gain) and math.isfinite(self.deadzone)):
+            raise ValueError("actuator needs a finite gain, deadzone >= 0, limit > 0 "
+                             "and delay_samples >= 0")
 
     def shape(self, u: float) -> float:
         """The applied command for a (delayed) command ``u``, u."""

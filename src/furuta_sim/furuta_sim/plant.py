@@ -4,10 +4,12 @@ Integration
 -----------
 One sample period h is split into ``substeps`` equal steps of classical
 fourth-order Runge-Kutta (global error O(hs^4), hs = h / substeps). With the
-default h = 10 ms and 10 substeps the state after 5 s of a large swing is
-within 1e-8 rad of a tight adaptive reference, and the energy of the
-frictionless plant drifts by less than 1e-8 relative over 20 s
-(``test/test_plant_integration.py`` measures both).
+default h = 10 ms and 10 substeps the state after 5 s of a free large swing
+is within 1e-9 of a tight adaptive reference (6.5e-11 measured), the
+observed order is 4.0, and the energy of the frictionless plant drifts by
+less than 1e-11 relative over 20 s. A whirl far outside the controller's
+range (the arm spun to 94 rad/s by u = 0.1 held for 5 s) is within 2e-6 rad
+(``test/test_plant_integration.py`` measures all of these).
 
 The sign discontinuity of dry friction is not smoothed. Each joint with a
 Coulomb or stiction level is in one of three modes, held fixed during a
@@ -103,7 +105,7 @@ class Plant:
             self.h = h
         if substeps is not None:
             self.substeps = substeps
-        self._modes = [self._initial_mode(0) if self._modes[j] == 0 else self._modes[j]
+        self._modes = [self._initial_mode(j) if self._modes[j] == 0 else self._modes[j]
                        for j in (0, 1)]
 
     def measure(self) -> State:
@@ -131,7 +133,7 @@ class Plant:
             x = self._advance(x, dt, u)
         self.state = x
         self.samples += 1
-        self.time = self.samples * self.h
+        self.time += self.h
 
     def run(self, commands: Sequence[float]) -> np.ndarray:
         """Step through ``commands``; return the true states after each step, shape (n, 4)."""

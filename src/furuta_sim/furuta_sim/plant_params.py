@@ -18,6 +18,20 @@ from .plant import HANGING_AT_REST, Plant
 _DEFAULT = PendulumParameters()
 
 
+def pendulum_rows(*, read_only: bool, prefix: str = "model.") -> list[ParamSpec]:
+    """Rows for the physical parameters (the seed's section 4), shared by every table."""
+    d = _DEFAULT
+    rows = [("l", d.l, "Pendulum length", "m", 1e-3, 10.0),
+            ("r", d.r, "Arm length", "m", 1e-3, 10.0),
+            ("M", d.M, "Mass of the pendulum's end weight", "kg", 1e-6, 100.0),
+            ("J", d.J, "Arm moment of inertia", "kg m^2", 1e-8, 100.0),
+            ("Jp", d.Jp, "Pendulum moment of inertia", "kg m^2", 1e-8, 100.0),
+            ("m", d.m, "Pendulum rod mass", "kg", 1e-6, 100.0),
+            ("g", d.g, "Gravity", "m/s^2", 0.1, 100.0)]
+    return [ParamSpec(prefix + name, default, text, unit, low, high, read_only=read_only)
+            for name, default, text, unit, low, high in rows]
+
+
 def _friction_rows(joint: str, label: str) -> list[ParamSpec]:
     p = f"{joint}_friction."
     return [
@@ -56,17 +70,7 @@ PLANT_TABLE = ParamTable(
         ParamSpec("initial_state", list(HANGING_AT_REST), "Initial (theta, theta_dot, phi, "
                   "phi_dot), used at start and by the reset service", "rad, rad/s",
                   -100.0, 100.0, length=4),
-        ParamSpec("model.l", _DEFAULT.l, "Pendulum length", "m", 1e-3, 10.0, read_only=True),
-        ParamSpec("model.r", _DEFAULT.r, "Arm length", "m", 1e-3, 10.0, read_only=True),
-        ParamSpec("model.M", _DEFAULT.M, "Mass of the pendulum's end weight", "kg", 1e-6, 100.0,
-                  read_only=True),
-        ParamSpec("model.J", _DEFAULT.J, "Arm moment of inertia", "kg m^2", 1e-8, 100.0,
-                  read_only=True),
-        ParamSpec("model.Jp", _DEFAULT.Jp, "Pendulum moment of inertia", "kg m^2", 1e-8, 100.0,
-                  read_only=True),
-        ParamSpec("model.m", _DEFAULT.m, "Pendulum rod mass", "kg", 1e-6, 100.0,
-                  read_only=True),
-        ParamSpec("model.g", _DEFAULT.g, "Gravity", "m/s^2", 0.1, 100.0, read_only=True),
+        *pendulum_rows(read_only=True),
         *_friction_rows("arm", "arm"),
         *_friction_rows("pendulum", "pendulum joint"),
         ParamSpec("spring.stiffness", 0.0, "Position-dependent arm torque -k (phi - phi0) "

@@ -1,0 +1,183 @@
+"""The mode-switching controller: swing-up, catch, LQR balance (no rclpy).
+
+One call of :meth:`Controller.step` per sample. Modes:
+
+``SWING_UP`` (0)
+    the energy law (:mod:`furuta_control.swingup`) until the state enters
+    the catch ellipse ``(theta/theta_c)^2 + (theta_dot/theta_dot_c)^2 <= 1``;
+    then the arm angle is re-zeroed (phi offset = phi at the catch, the
+    seed's "phi reset") and the integral cleared.
+``BALANCE`` (1)
+    ``u = -L x + l_r (r + I) + f_hat(phi_dot)``: LQR with reference
+    feedforward (eq. 9-10), integral action on the arm error (eq. 11) acting
+    through l_r, and friction compensation. Leaves to ``SWING_UP`` when
+    |theta| exceeds the fall angle.
+``FAULT`` (2)
+    u = 0: a non-finite state (that sample only) or the arm beyond its
+    limit (latched until :meth:`Controller.reset`).
+
+The command is always saturated to the command limit.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional, Sequence
+
+from furuta_friction.models import evaluate
+
+from .swingup import SwingUp
+
+SWING_UP, BALANCE, FAULT = 0, 1, 2
+MODE_NAMES = {SWING_UP: "swing_up", BALANCE: "balance", FAULT: "fault"}
+
+
+@dataclass(frozen=True)
+class Compensation:
+    """Friction compensation f_hat(v) = phi(v)' beta of a friction model (u)."""
+
+    enabled: bool = False
+    model: str = "coulomb_viscous_offset"
+    coefficients: tuple[float, ...] = (0.0, 0.0, 0.0)
+
+    def at(self, velocity: float) -> float:
+        """The compensation term for the arm velocity ``velocity`` (rad/s), u."""
+        if not self.enabled:
+            return 0.0
+        return evaluate(self.model, self.coefficients, velocity)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything the controller runs on, prepared and checked in one piece.
+
+    Gains are in u per rad and per rad/s; angles in rad; h in s.
+    """
+
+    h: float
+    L: tuple[float, float, float, float]
+    l_r: float
+    swing: SwingUp
+    catch_theta: float
+    catch_theta_dot: float
+    fall_theta: float
+    command_limit: float
+    integral_enabled: bool = False
+    Ti: float = 2.0
+    integral_limit: float = 0.5
+    deadzone_phi: float = 0.0
+    deadzone_u: float = 0.0
+    compensation: Compensation = field(default_factory=Compensation)
+    arm_limit: float = 20.0
+    reset_phi_at_catch: bool = True
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One sample's decision and its parts (u units unless stated)."""
+
+    u: float
+    mode: int
+    u_lqr: float = 0.0
+    u_ff: float = 0.0
+    u_int: float = 0.0
+    u_comp: float = 0.0
+    u_swing: float = 0.0
+    integral: float = 0.0        # rad (reference correction)
+    phi_offset: float = 0.0      # rad
+    energy: float = 0.0          # E/d of the swing-up
+    caught: bool = False         # this sample switched to BALANCE
+
+
+class Controller:
+    """Stateful controller (mode, integral, phi offset) over a ControllerConfig."""
+
+    def __init__(self, config: ControllerConfig) -> None:
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to swing-up, integral cleared, faults cleared."""
+        self.mode = SWING_UP
+        self.integral = 0.0
+        self.phi_offset = 0.0
+        self.latched_fault: Optional[str] = None
+
+    def configure(self, config: ControllerConfig) -> None:
+        """Swap in a new configuration; mode, integral and offset are kept."""
+        self.config = config
+        limit = config.integral_limit
+        self.integral = min(max(self.integral, -limit), limit)
+
+    def in_catch_region(self, theta: float, theta_dot: float) -> bool:
+        """Whether (theta, theta_dot) is inside the catch ellipse."""
+        c = self.config
+        return (theta / c.catch_theta) ** 2 + (theta_dot / c.catch_theta_dot) ** 2 <= 1.0
+
+    def step(self, x: Optional[Sequence[float]], reference: float = 0.0) -> ControlOutput:
+        """The command for the measured state x = (theta, theta_dot, phi, phi_dot).
+
+        ``x`` None or non-finite gives u = 0 for this sample. ``reference``
+        is the arm reference relative to the catch position, rad.
+        """
+        c = self.config
+        if x is None or not all(math.isfinite(v) for v in x) or not math.isfinite(reference):
+            return ControlOutput(0.0, FAULT, integral=self.integral, phi_offset=self.phi_offset)
+        theta, theta_dot, phi, phi_dot = x
+        if self.latched_fault is None and abs(phi - self.phi_offset) > c.arm_limit:
+            self.latched_fault = f"arm angle {phi:.3f} rad beyond the limit {c.arm_limit} rad"
+        energy = c.swing.energy(theta, theta_dot)
+        if self.latched_fault is not None:
+            self.mode = FAULT
+            return ControlOutput(0.0, FAULT, integral=self.integral, phi_offset=self.phi_offset,
+                                 energy=energy)
+        caught = False
+        if self.mode != BALANCE and self.in_catch_region(theta, theta_dot):
+            self.mode, caught = BALANCE, True
+            self.integral = 0.0
+            if c.reset_phi_at_catch:
+                self.phi_offset = phi
+        elif self.mode == BALANCE and abs(theta) > c.fall_theta:
+            self.mode = SWING_UP
+            self.integral = 0.0
+        if self.mode != BALANCE:
+            self.mode = SWING_UP
+            u_swing = c.swing.command(theta, theta_dot)
+            u = _saturate(u_swing, c.command_limit)
+            return ControlOutput(u, SWING_UP, u_swing=u_swing, integral=self.integral,
+                                 phi_offset=self.phi_offset, energy=energy)
+        return self._balance(theta, theta_dot, phi - self.phi_offset, phi_dot, reference,
+                             energy, caught)
+
+    def _balance(self, theta, theta_dot, phi, phi_dot, reference, energy, caught):
+        c = self.config
+        error = reference - phi
+        if abs(error) < c.deadzone_phi:
+            error, phi = 0.0, reference
+        L = c.L
+        u_lqr = -(L[0] * theta + L[1] * theta_dot + L[2] * phi + L[3] * phi_dot)
+        u_ff = c.l_r * reference
+        u_int = c.l_r * self.integral if c.integral_enabled else 0.0
+        u_comp = c.compensation.at(phi_dot)
+        u_raw = u_lqr + u_ff + u_int + u_comp
+        if abs(u_raw) < c.deadzone_u:
+            u_raw = 0.0
+        u = _saturate(u_raw, c.command_limit)
+        if c.integral_enabled:
+            self._integrate(error, u_raw, u)
+        return ControlOutput(u, BALANCE, u_lqr=u_lqr, u_ff=u_ff, u_int=u_int, u_comp=u_comp,
+                             integral=self.integral, phi_offset=self.phi_offset, energy=energy,
+                             caught=caught)
+
+    def _integrate(self, error: float, u_raw: float, u: float) -> None:
+        """Eq. 11 with anti-windup: no integration into a saturated command, clamped."""
+        c = self.config
+        step = c.h / c.Ti * error
+        pushes = step * c.l_r                 # the direction this step moves u
+        if u_raw != u and pushes * u_raw > 0.0:
+            return                            # saturated: integrating would wind up
+        self.integral = min(max(self.integral + step, -c.integral_limit), c.integral_limit)
+
+
+def _saturate(u: float, limit: float) -> float:
+    return min(max(u, -limit), limit)

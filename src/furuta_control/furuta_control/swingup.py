@@ -1,0 +1,55 @@
+"""Energy (Lyapunov) swing-up, the seed's eq. 7-8 in the consistent model (no rclpy).
+
+With theta = 0 upright, the pendulum's energy relative to the upright
+equilibrium, divided by d, is
+
+    E/d = cos(theta) - 1 + theta_dot^2 / (2 omega^2),   omega^2 = d / a
+
+and along the model dE/dt = -c theta_dot cos(theta) phi'' + (terms in
+phi_dot^2), with phi'' of the sign of u. The Lyapunov function V = E^2
+decreases for
+
+    u = gain * sign(cos(theta) theta_dot E/d)          (eq. 8)
+
+which is the seed's sign in this project's conventions (u > 0 accelerates
+the arm forwards); test_swingup.py checks it in simulation. Hanging exactly
+at rest the law gives 0, so a start kick of ``gain`` is given while the
+pendulum is within 0.1 rad of hanging with |theta_dot| below ``kick_speed``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+_NEAR_HANGING_COS = -math.cos(0.1)
+
+
+@dataclass(frozen=True)
+class SwingUp:
+    """The swing-up law.
+
+    Parameters
+    ----------
+    gain : float
+        Magnitude of the bang-bang command, u.
+    omega : float
+        Natural frequency of the pendulum, rad/s.
+    kick_speed : float
+        Below this |theta_dot|, near hanging, the start kick acts, rad/s.
+    """
+
+    gain: float
+    omega: float
+    kick_speed: float = 0.05
+
+    def energy(self, theta: float, theta_dot: float) -> float:
+        """E/d: 0 upright at rest, -2 hanging at rest (dimensionless)."""
+        return math.cos(theta) - 1.0 + theta_dot * theta_dot / (2.0 * self.omega * self.omega)
+
+    def command(self, theta: float, theta_dot: float) -> float:
+        """The swing-up command for the pendulum's (theta rad, theta_dot rad/s), u."""
+        c = math.cos(theta)
+        if c < _NEAR_HANGING_COS and abs(theta_dot) < self.kick_speed:
+            return self.gain
+        s = c * theta_dot * self.energy(theta, theta_dot)
+        return self.gain * ((s > 0.0) - (s < 0.0))
