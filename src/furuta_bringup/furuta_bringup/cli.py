@@ -5,10 +5,10 @@ import argparse
 import sys
 from typing import Optional, Sequence
 
-from . import verb_model, verb_params
+from . import verb_model, verb_params, verb_run
 from .output import CliError
 
-_VERBS = (verb_model, verb_params)
+_VERBS = (verb_model, verb_params, verb_run)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -19,3 +19,16 @@ JOINT_NAMES = ("arm", "pendulum")
 #: data layout of SIM_STATUS.
 SIM_STATUS_LAYOUT = ("applied_input", "command", "arm_stuck", "pendulum_stuck",
                      "refused_commands", "lockstep_timeouts")
+
+#: std_msgs/Float64: the arm reference, rad, relative to the catch position.
+REFERENCE = "/furuta/reference"
+#: std_msgs/Float64MultiArray: the controller's status, CONTROLLER_STATUS_LAYOUT.
+CONTROLLER_STATUS = "/furuta/controller/status"
+#: data layout of CONTROLLER_STATUS: mode (0 swing-up, 1 balance, 2 fault),
+#: u and its parts (u units), integral state (rad), l_r, L (4 gains), the
+#: reference (rad), the phi offset set at the catch (rad), the swing-up
+#: energy E/d, the stamp of the state answered (s; NaN for watchdog output).
+CONTROLLER_STATUS_LAYOUT = ("mode", "u", "u_lqr", "u_ff", "u_int", "u_comp", "u_swing",
+                            "integral", "l_r", "L_theta", "L_theta_dot", "L_phi",
+                            "L_phi_dot", "reference", "phi_offset", "energy",
+                            "sample_stamp_s")

@@ -140,7 +140,7 @@ def reference_gain(A: np.ndarray, B: np.ndarray, L: np.ndarray, C: np.ndarray) -
         If the closed loop has no static gain to C x (a zero at z = 1).
     """
     n = A.shape[0]
-    static = float(np.atleast_2d(C) @ np.linalg.solve(np.eye(n) - A + B @ L, B))
+    static = float((np.atleast_2d(C) @ np.linalg.solve(np.eye(n) - A + B @ L, B))[0, 0])
     if abs(static) < 1e-12:
         raise LQRError("the closed loop has no static gain from u to the reference output")
     return 1.0 / static

@@ -186,7 +186,7 @@ class Sensors:
         """The measured (theta wrapped to (-pi, pi], theta_dot, phi, phi_dot)."""
         theta, theta_dot, phi, phi_dot = x
         s_th, s_thd, s_ph, s_phd = self.noise_sigma
-        noise = rng.standard_normal(4)
+        noise = rng.standard_normal(4).tolist()
         theta = _quantise(theta + self.offset_theta + s_th * noise[0], self.counts_theta)
         phi = _quantise(phi + self.offset_phi + s_ph * noise[2], self.counts_phi)
         return (wrap_angle(theta), theta_dot + s_thd * noise[1], phi, phi_dot + s_phd * noise[3])

@@ -153,9 +153,13 @@ class SimPlantNode(Node):
         self._publish_state()
 
     def _lockstep_watch(self) -> None:
-        if self._held:
-            return
         waited = time.monotonic() - self._wait_since
+        if self._held:
+            if waited > _START_REPUBLISH_S:
+                # Tell late joiners where the held clock stands.
+                self._clock_pub.publish(Clock(clock=msgs.time_msg(self._t_ns)))
+                self._wait_since = time.monotonic()
+            return
         if not self._started:
             if waited > _START_REPUBLISH_S and self._last_sample is not None:
                 # The same message again: no new noise draw, so the run stays repeatable.

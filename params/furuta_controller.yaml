@@ -1,0 +1,83 @@
+# Defaults of the furuta_controller node, generated from its parameter table by
+# `furuta params --write params`; do not edit, override in another file.
+# sample_period_s: Sample period h the gains are designed for (changeable online, as in the seed) [s] range [0.0005, 0.1]
+# discretisation: Discretisation of the linear model: exact zero-order hold or the seed's bilinear Phi with Gamma = B h one of zoh|bilinear
+# model.l: Pendulum length [m] range [0.001, 10]
+# model.r: Arm length [m] range [0.001, 10]
+# model.M: Mass of the pendulum's end weight [kg] range [1e-06, 100]
+# model.J: Arm moment of inertia [kg m^2] range [1e-08, 100]
+# model.Jp: Pendulum moment of inertia [kg m^2] range [1e-08, 100]
+# model.m: Pendulum rod mass [kg] range [1e-06, 100]
+# model.g: Gravity [m/s^2] range [0.1, 100]
+# lqr.Q: State weight Q, 4x4 row-major over (theta, theta_dot, phi, phi_dot); symmetric positive semi-definite range [-1000000, 1000000]
+# lqr.R: Input weight R range [1e-09, 1000000000]
+# lqr.tolerance: Riccati iteration: stop when the largest change of P is below this times max(1, max|P|) range [1e-15, 0.001]
+# lqr.max_iterations: Riccati iteration cap range [10, 10000000]
+# reference.phi: Arm reference relative to the catch position (also settable on /furuta/reference) [rad] range [-100, 100]
+# integral.enabled: Integral action on the arm error (eq. 11)
+# integral.Ti: Integral time T_i [s] range [0.05, 1000]
+# integral.limit: Anti-windup clamp of the integral state (a reference correction) [rad] range [0, 10]
+# catch.theta: Catch ellipse semi-axis in theta [rad] range [0.01, 1.5]
+# catch.theta_dot: Catch ellipse semi-axis in theta_dot [rad/s] range [0.01, 20]
+# fall.theta: Leave balance (back to swing-up) beyond this |theta| [rad] range [0.02, 3.1]
+# reset_phi_at_catch: Re-zero the arm angle when the pendulum is caught (the seed's phi reset)
+# swingup.gain: Swing-up command magnitude (eq. 8) [u] range [0, 10]
+# swingup.omega: Pendulum natural frequency of eq. 8; 0 takes sqrt(d/a) of the model [rad/s] range [0, 100]
+# swingup.kick_speed: Start kick below this |theta_dot| near hanging [rad/s] range [0, 10]
+# command_limit: Saturation of every command [u] range [0, 10]
+# deadzone.phi: Arm errors below this count as zero (the seed's dead zone; 0 is off) [rad] range [0, 1]
+# deadzone.u: Balance commands below this are zeroed (0 is off) [u] range [0, 1]
+# compensation.enabled: Add the friction compensation to the balance command
+# compensation.source: estimator: the newest estimate on /furuta/friction/estimate; fixed: the coefficients below one of fixed|estimator
+# compensation.coulomb: Fixed model: Coulomb level [u] range [-1, 1]
+# compensation.viscous: Fixed model: viscous coefficient [u/(rad/s)] range [-1, 1]
+# compensation.offset: Fixed model: offset [u] range [-1, 1]
+# safety.arm_limit: Arm angle (from the catch position) beyond which u = 0, latched until the reset service [rad] range [0.1, 1000]
+# safety.state_timeout_periods: No state for this many periods h (wall time) gives u = 0 range [1, 10000]
+furuta_controller:
+  ros__parameters:
+    sample_period_s: 0.01
+    discretisation: zoh
+    model:
+      l: 0.413
+      r: 0.235
+      M: 0.01
+      J: 0.05
+      Jp: 0.0009
+      m: 0.02
+      g: 9.81
+    lqr:
+      Q: [1.0, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 15.0, 0.0, 0.0, 0.0, 0.0,
+        0.1]
+      R: 1.0
+      tolerance: 1.0e-10
+      max_iterations: 100000
+    reference:
+      phi: 0.0
+    integral:
+      enabled: false
+      Ti: 2.0
+      limit: 0.5
+    catch:
+      theta: 0.3
+      theta_dot: 2.0
+    fall:
+      theta: 0.6
+    reset_phi_at_catch: true
+    swingup:
+      gain: 0.2
+      omega: 0.0
+      kick_speed: 0.05
+    command_limit: 1.0
+    deadzone:
+      phi: 0.0
+      u: 0.0
+    compensation:
+      enabled: false
+      source: fixed
+      coulomb: 0.0
+      viscous: 0.0
+      offset: 0.0
+    safety:
+      arm_limit: 20.0
+      state_timeout_periods: 10

@@ -1,0 +1,66 @@
+"""Metrics of a run from its signals (no rclpy): catch time, phases, step response."""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+BALANCE_MODE = 1
+
+
+def catch_time(t: np.ndarray, mode: np.ndarray) -> Optional[float]:
+    """Time of the first sample in balance mode, s; None if never caught."""
+    idx = np.flatnonzero(mode == BALANCE_MODE)
+    return float(t[idx[0]]) if idx.size else None
+
+
+def phase_metrics(name: str, t: np.ndarray, phi: np.ndarray, theta: np.ndarray,
+                  reference: np.ndarray, start_s: float, end_s: float) -> dict:
+    """Arm and pendulum figures over [start_s, end_s).
+
+    ``phi`` is the arm angle relative to the catch position, rad.
+
+    Returns
+    -------
+    dict
+        ``phi_rms`` (RMS of phi about its mean: the limit cycle's size),
+        ``phi_p2p`` (peak to peak), ``phi_mean_error`` (mean of phi - reference),
+        ``phi_rms_error`` (RMS of phi - reference), ``theta_rms`` (RMS of theta),
+        ``theta_max_abs``,
+        all rad; ``samples``.
+    """
+    m = (t >= start_s) & (t < end_s)
+    result = {"name": name, "t_start_s": start_s, "t_end_s": end_s, "samples": int(m.sum())}
+    if not m.any():
+        return {**result, "phi_rms": None, "phi_p2p": None, "phi_mean_error": None,
+                "phi_rms_error": None, "theta_rms": None, "theta_max_abs": None}
+    p, th, r = phi[m], theta[m], reference[m]
+    error = p - r
+    return {**result,
+            "phi_rms": float(np.sqrt(np.mean((p - p.mean()) ** 2))),
+            "phi_p2p": float(np.ptp(p)),
+            "phi_mean_error": float(np.mean(error)),
+            "phi_rms_error": float(np.sqrt(np.mean(error ** 2))),
+            "theta_rms": float(np.sqrt(np.mean(th ** 2))),
+            "theta_max_abs": float(np.max(np.abs(th)))}
+
+
+def step_metrics(t: np.ndarray, y: np.ndarray, t_step: float, y0: float, y1: float,
+                 settle_band: float = 0.02) -> dict:
+    """Rise time (10-90 %), overshoot (%) and settling time (within band) of a step, s."""
+    m = t >= t_step
+    tt, yy = t[m] - t_step, (y[m] - y0) / (y1 - y0)
+    if tt.size == 0:
+        return {"rise_time_s": None, "overshoot_pct": None, "settling_time_s": None}
+
+    def first(cond):
+        idx = np.flatnonzero(cond)
+        return float(tt[idx[0]]) if idx.size else None
+
+    t10, t90 = first(yy >= 0.1), first(yy >= 0.9)
+    outside = np.flatnonzero(np.abs(yy - 1.0) > settle_band)
+    settling = None if outside.size and outside[-1] == yy.size - 1 else (
+        float(tt[outside[-1] + 1]) if outside.size else 0.0)
+    return {"rise_time_s": None if t10 is None or t90 is None else t90 - t10,
+            "overshoot_pct": float(max(0.0, yy.max() - 1.0) * 100.0),
+            "settling_time_s": settling}

@@ -1,0 +1,230 @@
+"""``furuta run``'s engine: start the graph, play a scenario, stop everything.
+
+The nodes run as separate processes with one merged parameter file written
+into the run's folder. A scenario's parameter changes go through the nodes'
+standard ``set_parameters_atomically`` services, as ``ros2 param set`` would.
+In lockstep the plant is held (``/furuta/sim/hold_until``) at each event
+time until the changes are applied, so they land on an exact sample and a
+run is repeatable for its seed.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import yaml
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+from furuta_common import msgs, topics
+from furuta_common.graph import GraphClient, GraphError
+from furuta_common.params import ParamError, load_yaml_parameters
+from furuta_common.processes import ProcessGroup
+from furuta_common.qos import CLOCK_QOS, LATCHED_QOS, RECORD_QOS
+
+from .output import CliError, progress
+from .paths import params_dir
+from .scenario import Scenario
+from .tables import TABLES
+
+PLANT_NODE = "furuta_sim"
+CONTROLLER_NODE = "furuta_controller"
+_NODE_MODULES = {PLANT_NODE: "furuta_sim.plant_node",
+                 CONTROLLER_NODE: "furuta_control.controller_node"}
+
+
+@dataclass
+class RunOptions:
+    """What ``furuta run`` was asked for."""
+
+    scenario: Scenario
+    run_dir: Path
+    param_files: list[str] = field(default_factory=list)
+    sets: list[str] = field(default_factory=list)
+    seed: int = 0
+    lockstep: bool = True
+
+
+@dataclass
+class RunSignals:
+    """What the run's topics carried, as arrays (one row per sample)."""
+
+    t: np.ndarray            # sample stamps, s
+    theta: np.ndarray        # measured, rad
+    phi: np.ndarray          # measured, rad (absolute)
+    mode: np.ndarray
+    reference: np.ndarray    # rad, relative to the catch position
+    phi_offset: np.ndarray   # rad
+    u: np.ndarray
+    status: np.ndarray       # the controller status rows
+
+
+def parse_set(text: str) -> tuple[str, str, Any]:
+    """``NODE.PARAM=VALUE`` to (node, param, value); the value is read as YAML."""
+    key, sep, raw = text.partition("=")
+    node, dot, param = key.partition(".")
+    if not (sep and dot and node and param):
+        raise CliError(f"--set {text!r}: expected NODE.PARAM=VALUE")
+    if node not in TABLES:
+        raise CliError(f"--set {text!r}: unknown node {node!r} (known: {', '.join(TABLES)})")
+    return node, param, yaml.safe_load(raw)
+
+
+def node_values(options: RunOptions) -> dict[str, dict[str, Any]]:
+    """Every node's checked start-up values: defaults, scenario files, user files, --set."""
+    base = params_dir()
+    sets: dict[str, dict[str, Any]] = {}
+    for text in options.sets:
+        node, param, value = parse_set(text)
+        sets.setdefault(node, {})[param] = value
+    run_specific = {PLANT_NODE: {"clock_mode": "lockstep" if options.lockstep else "realtime",
+                                 "start_held": options.lockstep, "seed": options.seed}}
+    result = {}
+    for node in _NODE_MODULES:
+        files = [base / f"{node}.yaml"] + [base / f for f in options.scenario.params] \
+            + [Path(f) for f in options.param_files]
+        try:
+            values = load_yaml_parameters(files, node)
+            values.update(sets.get(node, {}))
+            values.update(run_specific.get(node, {}))
+            result[node] = TABLES[node].resolve(values)
+        except ParamError as exc:
+            raise CliError(f"{node}: {exc}") from None
+    return result
+
+
+def write_params(values: dict[str, dict[str, Any]], path: Path) -> None:
+    """One parameter file with every node's values (what the run started with)."""
+    text = "\n".join(TABLES[node].to_yaml(v) for node, v in values.items())
+    path.write_text(text)
+
+
+def run_graph(options: RunOptions) -> tuple[RunSignals, dict]:
+    """Start the graph, play the scenario, stop it; return the signals and run facts."""
+    options.run_dir.mkdir(parents=True, exist_ok=True)
+    values = node_values(options)
+    params_file = options.run_dir / "params.yaml"
+    write_params(values, params_file)
+    env = dict(os.environ)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    group = ProcessGroup(env=env, log_dir=options.run_dir / "logs")
+    client: Optional[GraphClient] = None
+    wall_start = time.monotonic()
+    try:
+        for node, module in _NODE_MODULES.items():
+            argv = [sys.executable, "-m", module, "--ros-args", "--params-file", str(params_file)]
+            if options.lockstep and node != PLANT_NODE:
+                argv += ["-p", "use_sim_time:=true"]
+            group.start(node, argv)
+        client = GraphClient("furuta_run", use_sim_time=options.lockstep)
+        collected = _Collector(client)
+        _wait_for_graph(client, group)
+        progress(f"furuta run: graph up ({'lockstep' if options.lockstep else 'real time'}), "
+                 f"playing {options.scenario.name} for {options.scenario.duration_s} s")
+        _play(client, group, collected, options)
+        wall = time.monotonic() - wall_start
+    except GraphError as exc:
+        raise CliError(f"{exc}{_logs(group)}") from None
+    finally:
+        if client is not None:
+            client.close()
+        group.stop()
+    signals = collected.signals()
+    facts = {"samples": int(signals.t.size), "wall_time_s": wall,
+             "realtime_factor": options.scenario.duration_s / wall if wall > 0 else None,
+             "params_file": str(params_file)}
+    return signals, facts
+
+
+def _logs(group: ProcessGroup) -> str:
+    dead = group.failed()
+    if not dead:
+        return ""
+    tails = "; ".join(f"{p.name} exited ({p.popen.returncode}): "
+                      f"{(p.log_tail(3) or '').splitlines()[-1:] }" for p in dead)
+    return f" [{tails}]"
+
+
+class _Collector:
+    def __init__(self, client: GraphClient) -> None:
+        self.states = client.collect(JointState, topics.JOINT_STATES, RECORD_QOS)
+        self.status = client.collect(Float64MultiArray, topics.CONTROLLER_STATUS, RECORD_QOS)
+        self.clock_ns = -1
+        client.node.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
+
+    def _on_clock(self, msg: Clock) -> None:
+        self.clock_ns = max(self.clock_ns, msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
+
+    def signals(self) -> RunSignals:
+        by_stamp = {}
+        for m in self.states:
+            x = msgs.read_joint_state(m)
+            if x is not None:
+                by_stamp[round(msgs.stamp_seconds(m.header.stamp), 6)] = x
+        layout = topics.CONTROLLER_STATUS_LAYOUT
+        rows, xs = [], []
+        for s in self.status:
+            data = list(s.data)
+            stamp = data[layout.index("sample_stamp_s")]
+            if math.isfinite(stamp) and round(stamp, 6) in by_stamp:
+                rows.append(data)
+                xs.append(by_stamp[round(stamp, 6)])
+        st = np.array(rows) if rows else np.zeros((0, len(layout)))
+        x = np.array(xs) if xs else np.zeros((0, 4))
+        col = {name: st[:, i] for i, name in enumerate(layout)}
+        return RunSignals(t=col["sample_stamp_s"], theta=x[:, 0], phi=x[:, 2],
+                          mode=col["mode"].astype(int), reference=col["reference"],
+                          phi_offset=col["phi_offset"], u=col["u"], status=st)
+
+
+def _wait_for_graph(client: GraphClient, group: ProcessGroup) -> None:
+    def ready() -> bool:
+        if group.failed():
+            raise GraphError("a node exited at start")
+        node = client.node
+        return (node.count_subscribers(topics.JOINT_STATES) >= 2
+                and node.count_publishers(topics.COMMAND) >= 1
+                and node.count_subscribers(topics.COMMAND) >= 1)
+    client.wait_for_nodes(list(_NODE_MODULES), timeout_s=60.0)
+    client.wait_for(ready, 60.0, "the nodes' topics to connect")
+
+
+def _apply(client: GraphClient, scenario: Scenario, t: float) -> None:
+    for node, changes in scenario.changes_at(t).items():
+        ok, reason = client.set_parameters(node, changes, atomically=True)
+        if not ok:
+            raise GraphError(f"at t = {t} s {node} refused {changes}: {reason}")
+        progress(f"  t = {t:6.2f} s  {node}: " + ", ".join(f"{k}={v}" for k, v in changes.items()))
+
+
+def _play(client: GraphClient, group: ProcessGroup, collected: _Collector,
+          options: RunOptions) -> None:
+    scenario = options.scenario
+    marks = sorted(set(scenario.event_times()) | {scenario.duration_s})
+    if options.lockstep:
+        hold = client.publisher(Float64, topics.SIM_HOLD_UNTIL, LATCHED_QOS)
+        for t in marks:
+            hold.publish(Float64(data=t))
+            target_ns = int(round(t * 1e9)) - 1000
+
+            def reached(target_ns=target_ns) -> bool:
+                if group.failed():
+                    raise GraphError("a node exited during the run")
+                return collected.clock_ns >= target_ns
+            client.wait_for(reached, 60.0 + 20.0 * t, f"simulated time {t} s")
+            if t < scenario.duration_s or scenario.changes_at(t):
+                _apply(client, scenario, t)
+    else:
+        start = time.monotonic()
+        for t in marks:
+            client.wait_for(lambda t=t: time.monotonic() - start >= t, t + 60.0, f"t = {t} s")
+            if group.failed():
+                raise GraphError("a node exited during the run")
+            _apply(client, scenario, t)

@@ -1,0 +1,128 @@
+"""The controller node: one command per state sample, and a status.
+
+Topics
+------
+subscribes ``/furuta/joint_states`` (every state is answered at once, so
+the controller adds no sample of delay) and ``/furuta/reference``
+(std_msgs/Float64, the arm reference, rad, latched);
+publishes ``/furuta/command`` (``[u, stamp of the state answered]``) and
+``/furuta/controller/status`` (``CONTROLLER_STATUS_LAYOUT``).
+
+Safety
+------
+A non-finite or unusable state gives u = 0 for that sample; no state for
+``safety.state_timeout_periods`` periods of wall time gives u = 0 (mode
+FAULT) every period until states return; an arm beyond ``safety.arm_limit``
+latches u = 0 until the ``~/reset`` service. u is always saturated.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Optional
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
+
+from furuta_common import msgs, topics
+from furuta_common.node_main import run_node
+from furuta_common.qos import CONTROL_QOS, LATCHED_QOS, STATUS_QOS
+from furuta_common.ros_params import NodeParameters
+
+from .control_params import CONTROL_TABLE, config_from_values
+from .controller import FAULT, ControlOutput, Controller, ControllerConfig
+
+
+class ControllerNode(Node):
+    """The swing-up / balance controller on the graph."""
+
+    def __init__(self, node_name: str = CONTROL_TABLE.node) -> None:
+        super().__init__(node_name)
+        self.params: NodeParameters[ControllerConfig] = NodeParameters(
+            self, CONTROL_TABLE, prepare=config_from_values, apply=self._apply)
+        self.controller = Controller(self.params.derived)
+        self._reference = self.params["reference.phi"]
+        self._last_state_wall = time.monotonic()
+        self._last_stamp = 0.0
+        self._silent = False
+        self._cmd_pub = self.create_publisher(Float64MultiArray, topics.COMMAND, CONTROL_QOS)
+        self._status_pub = self.create_publisher(Float64MultiArray, topics.CONTROLLER_STATUS,
+                                                 STATUS_QOS)
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, CONTROL_QOS)
+        self.create_subscription(Float64, topics.REFERENCE, self._on_reference, LATCHED_QOS)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        # The state watchdog runs on wall (steady) time on purpose: in lockstep
+        # simulated time stops when the states stop.
+        self._watchdog = self.create_timer(self.params["sample_period_s"], self._check_silence,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"controller up: L = {list(self.params.derived.L)}, "
+                               f"l_r = {self.params.derived.l_r:.4f}")
+
+    def _apply(self, config: ControllerConfig, changed: set[str]) -> None:
+        self.controller.configure(config)
+        if "reference.phi" in changed:
+            self._reference = self.params["reference.phi"]
+        if "sample_period_s" in changed:
+            self.destroy_timer(self._watchdog)
+            self._watchdog = self.create_timer(config.h, self._check_silence,
+                                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_reference(self, msg: Float64) -> None:
+        if math.isfinite(msg.data):
+            self._reference = msg.data
+        else:
+            self.get_logger().error(f"reference {msg.data} refused", throttle_duration_sec=1.0)
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.controller.reset()
+        response.success = True
+        response.message = "controller reset: swing-up, integral cleared, faults cleared"
+        return response
+
+    def _on_state(self, msg: JointState) -> None:
+        self._last_state_wall = time.monotonic()
+        self._silent = False
+        stamp = msgs.stamp_seconds(msg.header.stamp)
+        self._last_stamp = stamp
+        x = msgs.read_joint_state(msg)
+        if x is None:
+            self.get_logger().error("unusable state (missing joint or non-finite): u = 0",
+                                    throttle_duration_sec=1.0)
+        out = self.controller.step(x, self._reference)
+        self._publish(out, stamp)
+
+    def _check_silence(self) -> None:
+        timeout = self.params["safety.state_timeout_periods"] * self.params["sample_period_s"]
+        if time.monotonic() - self._last_state_wall <= timeout:
+            return
+        if not self._silent:
+            self.get_logger().error(f"no state for {timeout:.3f} s: u = 0")
+            self._silent = True
+        # No stamp: this answers no particular sample.
+        self._publish(ControlOutput(0.0, FAULT, integral=self.controller.integral,
+                                    phi_offset=self.controller.phi_offset), None)
+
+    def _publish(self, out: ControlOutput, stamp: Optional[float]) -> None:
+        u = out.u if math.isfinite(out.u) else 0.0
+        if stamp is None:
+            self._cmd_pub.publish(msgs.float_array([u]))
+        else:
+            self._cmd_pub.publish(msgs.command(u, stamp))
+        c = self.controller.config
+        self._status_pub.publish(msgs.float_array(
+            (out.mode, u, out.u_lqr, out.u_ff, out.u_int, out.u_comp, out.u_swing,
+             out.integral, c.l_r, *c.L, self._reference, out.phi_offset, out.energy,
+             stamp if stamp is not None else math.nan),
+            topics.CONTROLLER_STATUS_LAYOUT))
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Entry point of ``furuta_controller`` (``ros2 run furuta_control furuta_controller``)."""
+    return run_node(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
