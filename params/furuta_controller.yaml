@@ -14,6 +14,7 @@
 # lqr.tolerance: Riccati iteration: stop when the largest change of P is below this times max(1, max|P|) range [1e-15, 0.001]
 # lqr.max_iterations: Riccati iteration cap range [10, 10000000]
 # reference.phi: Arm reference relative to the catch position (also settable on /furuta/reference) [rad] range [-100, 100]
+# reference.rate_limit: Largest rate of the tracked arm reference (a step becomes a ramp; keeps large steps from saturating u) [rad/s] range [0.01, 1000]
 # integral.enabled: Integral action on the arm error (eq. 11)
 # integral.Ti: Integral time T_i [s] range [0.05, 1000]
 # integral.limit: Anti-windup clamp of the integral state (a reference correction) [rad] range [0, 10]
@@ -54,6 +55,7 @@ furuta_controller:
       max_iterations: 100000
     reference:
       phi: 0.0
+      rate_limit: 2.0
     integral:
       enabled: false
       Ti: 2.0

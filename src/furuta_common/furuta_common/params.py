@@ -113,7 +113,8 @@ class ParamSpec:
             if isinstance(value, str):
                 return value
         elif kind is list:
-            if isinstance(value, (list, tuple)) and all(
+            # ROS hands double arrays over as array.array('d').
+            if isinstance(value, Sequence) and not isinstance(value, (str, bytes)) and all(
                     isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
                 return [float(v) for v in value]
         raise ParamError(

@@ -1,16 +1,13 @@
 """QoS profiles of the project's topics, each chosen on purpose."""
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Sensor state and motor command. Reliable, so that lockstep never loses the
-#: one message it waits for and the recorder gets every sample; a reliable
-#: publisher still serves best-effort subscribers. A short keep-last history:
-#: a control loop wants the newest sample, never a backlog.
+#: Subscribing to sensor state and motor command in a control loop. Reliable,
+#: so that lockstep never loses the one message it waits for. A short
+#: keep-last history: a control loop wants the newest sample, not a backlog.
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
 
-#: Status and estimates: for monitoring and the bag, same reasoning.
-STATUS_QOS = CONTROL_QOS
 
 #: /clock as rclpy's time source subscribes to it (best effort, depth 1 would
 #: also do); published reliably so that recorders can take it too.
@@ -24,9 +21,14 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: Recording and collecting: reliable with a deep history, so that a slow
-#: reader (a recorder writing to disk, a scenario player) loses nothing while
-#: a lockstep graph runs faster than real time.
+#: Publishing every stream that is recorded (state, command, status), and
+#: subscribing to record or collect it. Reliable with a deep history on both
+#: sides: a reliable writer only re-sends what its history still holds, so a
+#: slow reader (a recorder writing to disk on a loaded machine) would lose
+#: samples behind a short one while a lockstep graph runs faster than real time.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+
+#: Status and estimates: published for monitoring and the bag.
+STATUS_QOS = RECORD_QOS

@@ -26,7 +26,7 @@ REFERENCE = "/furuta/reference"
 CONTROLLER_STATUS = "/furuta/controller/status"
 #: data layout of CONTROLLER_STATUS: mode (0 swing-up, 1 balance, 2 fault),
 #: u and its parts (u units), integral state (rad), l_r, L (4 gains), the
-#: reference (rad), the phi offset set at the catch (rad), the swing-up
+#: rate-limited reference tracked (rad; 0 outside balance), the phi offset set at the catch (rad), the swing-up
 #: energy E/d, the stamp of the state answered (s; NaN for watchdog output).
 CONTROLLER_STATUS_LAYOUT = ("mode", "u", "u_lqr", "u_ff", "u_int", "u_comp", "u_swing",
                             "integral", "l_r", "L_theta", "L_theta_dot", "L_phi",

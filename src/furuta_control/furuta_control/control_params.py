@@ -52,6 +52,9 @@ CONTROL_TABLE = ParamTable(
         ParamSpec("lqr.max_iterations", 100000, "Riccati iteration cap", "", 10, 10_000_000),
         ParamSpec("reference.phi", 0.0, "Arm reference relative to the catch position "
                   "(also settable on /furuta/reference)", "rad", -100.0, 100.0),
+        ParamSpec("reference.rate_limit", 2.0, "Largest rate of the tracked arm reference "
+                  "(a step becomes a ramp; keeps large steps from saturating u)", "rad/s",
+                  0.01, 1000.0),
         ParamSpec("integral.enabled", False, "Integral action on the arm error (eq. 11)"),
         ParamSpec("integral.Ti", 2.0, "Integral time T_i", "s", 0.05, 1000.0),
         ParamSpec("integral.limit", 0.5, "Anti-windup clamp of the integral state "
@@ -135,4 +138,5 @@ def config_from_values(values: Mapping[str, Any]) -> ControllerConfig:
                           values["compensation.offset"])),
         arm_limit=values["safety.arm_limit"],
         reset_phi_at_catch=values["reset_phi_at_catch"],
+        reference_rate=values["reference.rate_limit"],
     )

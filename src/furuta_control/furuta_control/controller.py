@@ -8,7 +8,7 @@ One call of :meth:`Controller.step` per sample. Modes:
     then the arm angle is re-zeroed (phi offset = phi at the catch, the
     seed's "phi reset") and the integral cleared.
 ``BALANCE`` (1)
-    ``u = -L x + l_r (r + I) + f_hat(phi_dot)``: LQR with reference
+    ``u = -L x + l_r (r + I) + f_hat(phi_dot)``, r rate-limited: LQR with reference
     feedforward (eq. 9-10), integral action on the arm error (eq. 11) acting
     through l_r, and friction compensation. Leaves to ``SWING_UP`` when
     |theta| exceeds the fall angle.
@@ -70,6 +70,7 @@ class ControllerConfig:
     compensation: Compensation = field(default_factory=Compensation)
     arm_limit: float = 20.0
     reset_phi_at_catch: bool = True
+    reference_rate: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,7 @@ class ControlOutput:
     u_comp: float = 0.0
     u_swing: float = 0.0
     integral: float = 0.0        # rad (reference correction)
+    reference: float = 0.0       # rad, the rate-limited reference tracked
     phi_offset: float = 0.0      # rad
     energy: float = 0.0          # E/d of the swing-up
     caught: bool = False         # this sample switched to BALANCE
@@ -101,6 +103,7 @@ class Controller:
         self.mode = SWING_UP
         self.integral = 0.0
         self.phi_offset = 0.0
+        self.reference = 0.0
         self.latched_fault: Optional[str] = None
 
     def configure(self, config: ControllerConfig) -> None:
@@ -135,6 +138,7 @@ class Controller:
         if self.mode != BALANCE and self.in_catch_region(theta, theta_dot):
             self.mode, caught = BALANCE, True
             self.integral = 0.0
+            self.reference = 0.0
             if c.reset_phi_at_catch:
                 self.phi_offset = phi
         elif self.mode == BALANCE and abs(theta) > c.fall_theta:
@@ -146,7 +150,11 @@ class Controller:
             u = _saturate(u_swing, c.command_limit)
             return ControlOutput(u, SWING_UP, u_swing=u_swing, integral=self.integral,
                                  phi_offset=self.phi_offset, energy=energy)
-        return self._balance(theta, theta_dot, phi - self.phi_offset, phi_dot, reference,
+        # A rate-limited reference: a large step (the seed's pi rad) must not
+        # saturate the command through the feedforward and drop the pendulum.
+        limit = c.reference_rate * c.h
+        self.reference += min(max(reference - self.reference, -limit), limit)
+        return self._balance(theta, theta_dot, phi - self.phi_offset, phi_dot, self.reference,
                              energy, caught)
 
     def _balance(self, theta, theta_dot, phi, phi_dot, reference, energy, caught):
@@ -166,8 +174,8 @@ class Controller:
         if c.integral_enabled:
             self._integrate(error, u_raw, u)
         return ControlOutput(u, BALANCE, u_lqr=u_lqr, u_ff=u_ff, u_int=u_int, u_comp=u_comp,
-                             integral=self.integral, phi_offset=self.phi_offset, energy=energy,
-                             caught=caught)
+                             integral=self.integral, reference=reference,
+                             phi_offset=self.phi_offset, energy=energy, caught=caught)
 
     def _integrate(self, error: float, u_raw: float, u: float) -> None:
         """Eq. 11 with anti-windup: no integration into a saturated command, clamped."""

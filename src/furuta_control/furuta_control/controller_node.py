@@ -29,7 +29,7 @@ from std_srvs.srv import Trigger
 
 from furuta_common import msgs, topics
 from furuta_common.node_main import run_node
-from furuta_common.qos import CONTROL_QOS, LATCHED_QOS, STATUS_QOS
+from furuta_common.qos import CONTROL_QOS, LATCHED_QOS, RECORD_QOS, STATUS_QOS
 from furuta_common.ros_params import NodeParameters
 
 from .control_params import CONTROL_TABLE, config_from_values
@@ -48,7 +48,7 @@ class ControllerNode(Node):
         self._last_state_wall = time.monotonic()
         self._last_stamp = 0.0
         self._silent = False
-        self._cmd_pub = self.create_publisher(Float64MultiArray, topics.COMMAND, CONTROL_QOS)
+        self._cmd_pub = self.create_publisher(Float64MultiArray, topics.COMMAND, RECORD_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, topics.CONTROLLER_STATUS,
                                                  STATUS_QOS)
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, CONTROL_QOS)
@@ -114,7 +114,7 @@ class ControllerNode(Node):
         c = self.controller.config
         self._status_pub.publish(msgs.float_array(
             (out.mode, u, out.u_lqr, out.u_ff, out.u_int, out.u_comp, out.u_swing,
-             out.integral, c.l_r, *c.L, self._reference, out.phi_offset, out.energy,
+             out.integral, c.l_r, *c.L, out.reference, out.phi_offset, out.energy,
              stamp if stamp is not None else math.nan),
             topics.CONTROLLER_STATUS_LAYOUT))
 

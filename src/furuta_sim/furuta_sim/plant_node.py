@@ -41,7 +41,7 @@ from std_srvs.srv import Trigger
 
 from furuta_common import msgs, topics
 from furuta_common.node_main import run_node
-from furuta_common.qos import CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, STATUS_QOS
+from furuta_common.qos import CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, RECORD_QOS, STATUS_QOS
 from furuta_common.ros_params import NodeParameters
 
 from .model import wrap_angle
@@ -74,7 +74,7 @@ class SimPlantNode(Node):
         self._last_sample: Optional[JointState] = None
         self.lockstep_timeouts = 0
 
-        self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, CONTROL_QOS)
+        self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, RECORD_QOS)
         self._true_pub = self.create_publisher(JointState, topics.SIM_TRUE_STATE, STATUS_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, topics.SIM_STATUS, STATUS_QOS)
         self.create_subscription(Float64MultiArray, topics.COMMAND, self._on_command, CONTROL_QOS)
