@@ -14,16 +14,20 @@
 # lqr.tolerance: Riccati iteration: stop when the largest change of P is below this times max(1, max|P|) range [1e-15, 0.001]
 # lqr.max_iterations: Riccati iteration cap range [10, 10000000]
 # reference.phi: Arm reference relative to the catch position (also settable on /furuta/reference) [rad] range [-100, 100]
-# reference.rate_limit: Largest rate of the tracked arm reference (a step becomes a ramp; keeps large steps from saturating u) [rad/s] range [0.01, 1000]
+# reference.rate_limit: Largest speed of the tracked arm reference (a step becomes a smooth move; keeps large steps from saturating u) [rad/s] range [0.01, 1000]
+# reference.accel_limit: Largest acceleration of the tracked arm reference; at the catch it starts at the arm's velocity and brakes at this [rad/s^2] range [0.01, 1000000]
 # integral.enabled: Integral action on the arm error (eq. 11)
 # integral.Ti: Integral time T_i [s] range [0.05, 1000]
 # integral.limit: Anti-windup clamp of the integral state (a reference correction) [rad] range [0, 10]
 # catch.theta: Catch ellipse semi-axis in theta [rad] range [0.01, 1.5]
 # catch.theta_dot: Catch ellipse semi-axis in theta_dot [rad/s] range [0.01, 20]
+# catch.phi_dot: Catch only with the arm slower than this (the LQR saturates and drops a pendulum caught with the arm fast) [rad/s] range [0.01, 100]
+# catch.max_command: Catch only when |L_theta theta + L_theta_dot theta_dot| is within this: the LQR can follow the catch through [u] range [0.01, 100]
 # fall.theta: Leave balance (back to swing-up) beyond this |theta| [rad] range [0.02, 3.1]
 # reset_phi_at_catch: Re-zero the arm angle when the pendulum is caught (the seed's phi reset)
 # swingup.gain: Swing-up command magnitude (eq. 8) [u] range [0, 10]
 # swingup.omega: Pendulum natural frequency of eq. 8; 0 takes sqrt(d/a) of the model [rad/s] range [0, 100]
+# swingup.energy_target: E/d the swing-up drives to; a small margin passes the top with some speed when omega is off range [-0.5, 0.5]
 # swingup.kick_speed: Start kick below this |theta_dot| near hanging [rad/s] range [0, 10]
 # command_limit: Saturation of every command [u] range [0, 10]
 # deadzone.phi: Arm errors below this count as zero (the seed's dead zone; 0 is off) [rad] range [0, 1]
@@ -56,6 +60,7 @@ furuta_controller:
     reference:
       phi: 0.0
       rate_limit: 2.0
+      accel_limit: 2.0
     integral:
       enabled: false
       Ti: 2.0
@@ -63,12 +68,15 @@ furuta_controller:
     catch:
       theta: 0.3
       theta_dot: 2.0
+      phi_dot: 5.0
+      max_command: 1.0
     fall:
       theta: 0.6
     reset_phi_at_catch: true
     swingup:
-      gain: 0.2
+      gain: 0.15
       omega: 0.0
+      energy_target: 0.0
       kick_speed: 0.05
     command_limit: 1.0
     deadzone:
@@ -81,5 +89,5 @@ furuta_controller:
       viscous: 0.0
       offset: 0.0
     safety:
-      arm_limit: 20.0
+      arm_limit: 50.0
       state_timeout_periods: 10

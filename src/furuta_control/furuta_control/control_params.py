@@ -52,9 +52,12 @@ CONTROL_TABLE = ParamTable(
         ParamSpec("lqr.max_iterations", 100000, "Riccati iteration cap", "", 10, 10_000_000),
         ParamSpec("reference.phi", 0.0, "Arm reference relative to the catch position "
                   "(also settable on /furuta/reference)", "rad", -100.0, 100.0),
-        ParamSpec("reference.rate_limit", 2.0, "Largest rate of the tracked arm reference "
-                  "(a step becomes a ramp; keeps large steps from saturating u)", "rad/s",
+        ParamSpec("reference.rate_limit", 2.0, "Largest speed of the tracked arm reference "
+                  "(a step becomes a smooth move; keeps large steps from saturating u)", "rad/s",
                   0.01, 1000.0),
+        ParamSpec("reference.accel_limit", 2.0, "Largest acceleration of the tracked arm "
+                  "reference; at the catch it starts at the arm's velocity and brakes at this",
+                  "rad/s^2", 0.01, 1e6),
         ParamSpec("integral.enabled", False, "Integral action on the arm error (eq. 11)"),
         ParamSpec("integral.Ti", 2.0, "Integral time T_i", "s", 0.05, 1000.0),
         ParamSpec("integral.limit", 0.5, "Anti-windup clamp of the integral state "
@@ -62,13 +65,21 @@ CONTROL_TABLE = ParamTable(
         ParamSpec("catch.theta", 0.3, "Catch ellipse semi-axis in theta", "rad", 0.01, 1.5),
         ParamSpec("catch.theta_dot", 2.0, "Catch ellipse semi-axis in theta_dot", "rad/s",
                   0.01, 20.0),
+        ParamSpec("catch.phi_dot", 5.0, "Catch only with the arm slower than this "
+                  "(the LQR saturates and drops a pendulum caught with the arm fast)",
+                  "rad/s", 0.01, 100.0),
+        ParamSpec("catch.max_command", 1.0, "Catch only when |L_theta theta + "
+                  "L_theta_dot theta_dot| is within this: the LQR can follow the catch through",
+                  "u", 0.01, 100.0),
         ParamSpec("fall.theta", 0.6, "Leave balance (back to swing-up) beyond this |theta|",
                   "rad", 0.02, 3.1),
         ParamSpec("reset_phi_at_catch", True, "Re-zero the arm angle when the pendulum is "
                   "caught (the seed's phi reset)"),
-        ParamSpec("swingup.gain", 0.2, "Swing-up command magnitude (eq. 8)", "u", 0.0, 10.0),
+        ParamSpec("swingup.gain", 0.15, "Swing-up command magnitude (eq. 8)", "u", 0.0, 10.0),
         ParamSpec("swingup.omega", 0.0, "Pendulum natural frequency of eq. 8; 0 takes "
                   "sqrt(d/a) of the model", "rad/s", 0.0, 100.0),
+        ParamSpec("swingup.energy_target", 0.0, "E/d the swing-up drives to; a small "
+                  "margin passes the top with some speed when omega is off", "", -0.5, 0.5),
         ParamSpec("swingup.kick_speed", 0.05, "Start kick below this |theta_dot| near hanging",
                   "rad/s", 0.0, 10.0),
         ParamSpec("command_limit", 1.0, "Saturation of every command", "u", 0.0, 10.0),
@@ -85,7 +96,7 @@ CONTROL_TABLE = ParamTable(
         ParamSpec("compensation.viscous", 0.0, "Fixed model: viscous coefficient",
                   "u/(rad/s)", -1.0, 1.0),
         ParamSpec("compensation.offset", 0.0, "Fixed model: offset", "u", -1.0, 1.0),
-        ParamSpec("safety.arm_limit", 20.0, "Arm angle (from the catch position) beyond "
+        ParamSpec("safety.arm_limit", 50.0, "Arm angle (from the catch position) beyond "
                   "which u = 0, latched until the reset service", "rad", 0.1, 1000.0),
         ParamSpec("safety.state_timeout_periods", 10, "No state for this many periods h "
                   "(wall time) gives u = 0", "", 1, 10000),
@@ -125,8 +136,10 @@ def config_from_values(values: Mapping[str, Any]) -> ControllerConfig:
         L=tuple(float(v) for v in lqr.L[0]),  # type: ignore[arg-type]
         l_r=l_r,
         swing=SwingUp(gain=values["swingup.gain"], omega=omega,
-                      kick_speed=values["swingup.kick_speed"]),
+                      kick_speed=values["swingup.kick_speed"],
+                      energy_target=values["swingup.energy_target"]),
         catch_theta=values["catch.theta"], catch_theta_dot=values["catch.theta_dot"],
+        catch_phi_dot=values["catch.phi_dot"], catch_max_command=values["catch.max_command"],
         fall_theta=values["fall.theta"], command_limit=values["command_limit"],
         integral_enabled=values["integral.enabled"], Ti=values["integral.Ti"],
         integral_limit=values["integral.limit"],
@@ -139,4 +152,5 @@ def config_from_values(values: Mapping[str, Any]) -> ControllerConfig:
         arm_limit=values["safety.arm_limit"],
         reset_phi_at_catch=values["reset_phi_at_catch"],
         reference_rate=values["reference.rate_limit"],
+        reference_accel=values["reference.accel_limit"],
     )

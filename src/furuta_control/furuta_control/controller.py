@@ -4,12 +4,18 @@ One call of :meth:`Controller.step` per sample. Modes:
 
 ``SWING_UP`` (0)
     the energy law (:mod:`furuta_control.swingup`) until the state enters
-    the catch ellipse ``(theta/theta_c)^2 + (theta_dot/theta_dot_c)^2 <= 1``;
+    the catch ellipse ``(theta/theta_c)^2 + (theta_dot/theta_dot_c)^2 <= 1``
+    with the arm slower than ``catch_phi_dot`` and the pendulum part of the
+    first LQR command, ``|L_theta theta + L_theta_dot theta_dot|``, within
+    ``catch_max_command`` (a catch the saturated command cannot follow
+    through drops the pendulum);
     then the arm angle is re-zeroed (phi offset = phi at the catch, the
     seed's "phi reset") and the integral cleared.
 ``BALANCE`` (1)
-    ``u = -L x + l_r (r + I) + f_hat(phi_dot)``, r rate-limited: LQR with reference
-    feedforward (eq. 9-10), integral action on the arm error (eq. 11) acting
+    ``u = -L x + l_r (r + I) + L_phi_dot r_dot + f_hat(phi_dot)``: LQR with
+    reference feedforward (eq. 9-10) of a profiled reference
+    (:mod:`furuta_control.reference`, started at the arm's velocity at the
+    catch), integral action on the arm error (eq. 11) acting
     through l_r, and friction compensation. Leaves to ``SWING_UP`` when
     |theta| exceeds the fall angle.
 ``FAULT`` (2)
@@ -26,6 +32,7 @@ from typing import Optional, Sequence
 
 from furuta_friction.models import evaluate
 
+from .reference import ReferenceProfile
 from .swingup import SwingUp
 
 SWING_UP, BALANCE, FAULT = 0, 1, 2
@@ -60,6 +67,7 @@ class ControllerConfig:
     swing: SwingUp
     catch_theta: float
     catch_theta_dot: float
+    catch_phi_dot: float
     fall_theta: float
     command_limit: float
     integral_enabled: bool = False
@@ -68,9 +76,11 @@ class ControllerConfig:
     deadzone_phi: float = 0.0
     deadzone_u: float = 0.0
     compensation: Compensation = field(default_factory=Compensation)
-    arm_limit: float = 20.0
+    arm_limit: float = 50.0
     reset_phi_at_catch: bool = True
     reference_rate: float = math.inf
+    reference_accel: float = math.inf
+    catch_max_command: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -85,7 +95,8 @@ class ControlOutput:
     u_comp: float = 0.0
     u_swing: float = 0.0
     integral: float = 0.0        # rad (reference correction)
-    reference: float = 0.0       # rad, the rate-limited reference tracked
+    reference: float = 0.0       # rad, the reference profile's position
+    reference_velocity: float = 0.0   # rad/s, the reference profile's velocity
     phi_offset: float = 0.0      # rad
     energy: float = 0.0          # E/d of the swing-up
     caught: bool = False         # this sample switched to BALANCE
@@ -103,19 +114,24 @@ class Controller:
         self.mode = SWING_UP
         self.integral = 0.0
         self.phi_offset = 0.0
-        self.reference = 0.0
+        self.profile = ReferenceProfile(self.config.reference_rate, self.config.reference_accel)
         self.latched_fault: Optional[str] = None
 
     def configure(self, config: ControllerConfig) -> None:
         """Swap in a new configuration; mode, integral and offset are kept."""
         self.config = config
+        self.profile.speed, self.profile.accel = config.reference_rate, config.reference_accel
         limit = config.integral_limit
         self.integral = min(max(self.integral, -limit), limit)
 
-    def in_catch_region(self, theta: float, theta_dot: float) -> bool:
-        """Whether (theta, theta_dot) is inside the catch ellipse."""
+    def in_catch_region(self, theta: float, theta_dot: float, phi_dot: float = 0.0) -> bool:
+        """Whether (theta, theta_dot) is inside the catch ellipse with the arm slow enough."""
         c = self.config
-        return (theta / c.catch_theta) ** 2 + (theta_dot / c.catch_theta_dot) ** 2 <= 1.0
+        # The pendulum part of the first LQR command: a catch the command
+        # limit cannot follow through (moving away from the top) is refused.
+        first = abs(c.L[0] * theta + c.L[1] * theta_dot)
+        return ((theta / c.catch_theta) ** 2 + (theta_dot / c.catch_theta_dot) ** 2 <= 1.0
+                and abs(phi_dot) <= c.catch_phi_dot and first <= c.catch_max_command)
 
     def step(self, x: Optional[Sequence[float]], reference: float = 0.0) -> ControlOutput:
         """The command for the measured state x = (theta, theta_dot, phi, phi_dot).
@@ -135,12 +151,12 @@ class Controller:
             return ControlOutput(0.0, FAULT, integral=self.integral, phi_offset=self.phi_offset,
                                  energy=energy)
         caught = False
-        if self.mode != BALANCE and self.in_catch_region(theta, theta_dot):
+        if self.mode != BALANCE and self.in_catch_region(theta, theta_dot, phi_dot):
             self.mode, caught = BALANCE, True
             self.integral = 0.0
-            self.reference = 0.0
             if c.reset_phi_at_catch:
                 self.phi_offset = phi
+            self.profile.start(phi - self.phi_offset, phi_dot)
         elif self.mode == BALANCE and abs(theta) > c.fall_theta:
             self.mode = SWING_UP
             self.integral = 0.0
@@ -150,21 +166,21 @@ class Controller:
             u = _saturate(u_swing, c.command_limit)
             return ControlOutput(u, SWING_UP, u_swing=u_swing, integral=self.integral,
                                  phi_offset=self.phi_offset, energy=energy)
-        # A rate-limited reference: a large step (the seed's pi rad) must not
+        # A profiled reference: a large step (the seed's pi rad) must not
         # saturate the command through the feedforward and drop the pendulum.
-        limit = c.reference_rate * c.h
-        self.reference += min(max(reference - self.reference, -limit), limit)
-        return self._balance(theta, theta_dot, phi - self.phi_offset, phi_dot, self.reference,
+        r, r_dot = self.profile.advance(reference, c.h)
+        return self._balance(theta, theta_dot, phi - self.phi_offset, phi_dot, r, r_dot,
                              energy, caught)
 
-    def _balance(self, theta, theta_dot, phi, phi_dot, reference, energy, caught):
+    def _balance(self, theta, theta_dot, phi, phi_dot, reference, reference_velocity,
+                 energy, caught):
         c = self.config
         error = reference - phi
         if abs(error) < c.deadzone_phi:
             error, phi = 0.0, reference
         L = c.L
         u_lqr = -(L[0] * theta + L[1] * theta_dot + L[2] * phi + L[3] * phi_dot)
-        u_ff = c.l_r * reference
+        u_ff = c.l_r * reference + L[3] * reference_velocity
         u_int = c.l_r * self.integral if c.integral_enabled else 0.0
         u_comp = c.compensation.at(phi_dot)
         u_raw = u_lqr + u_ff + u_int + u_comp
@@ -175,6 +191,7 @@ class Controller:
             self._integrate(error, u_raw, u)
         return ControlOutput(u, BALANCE, u_lqr=u_lqr, u_ff=u_ff, u_int=u_int, u_comp=u_comp,
                              integral=self.integral, reference=reference,
+                             reference_velocity=reference_velocity,
                              phi_offset=self.phi_offset, energy=energy, caught=caught)
 
     def _integrate(self, error: float, u_raw: float, u: float) -> None:

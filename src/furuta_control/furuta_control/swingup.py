@@ -9,7 +9,7 @@ and along the model dE/dt = -c theta_dot cos(theta) phi'' + (terms in
 phi_dot^2), with phi'' of the sign of u. The Lyapunov function V = E^2
 decreases for
 
-    u = gain * sign(cos(theta) theta_dot E/d)          (eq. 8)
+    u = gain * sign(cos(theta) theta_dot (E/d - E_target))   (eq. 8, E_target = 0)
 
 which is the seed's sign in this project's conventions (u > 0 accelerates
 the arm forwards); test_swingup.py checks it in simulation. Hanging exactly
@@ -36,11 +36,16 @@ class SwingUp:
         Natural frequency of the pendulum, rad/s.
     kick_speed : float
         Below this |theta_dot|, near hanging, the start kick acts, rad/s.
+    energy_target : float
+        The E/d the law drives to (0: exactly the upright energy). A small
+        positive margin makes the pendulum pass the top with some speed even
+        when the model's omega is off, so it still enters the catch region.
     """
 
     gain: float
     omega: float
     kick_speed: float = 0.05
+    energy_target: float = 0.0
 
     def energy(self, theta: float, theta_dot: float) -> float:
         """E/d: 0 upright at rest, -2 hanging at rest (dimensionless)."""
@@ -51,5 +56,5 @@ class SwingUp:
         c = math.cos(theta)
         if c < _NEAR_HANGING_COS and abs(theta_dot) < self.kick_speed:
             return self.gain
-        s = c * theta_dot * self.energy(theta, theta_dot)
+        s = c * theta_dot * (self.energy(theta, theta_dot) - self.energy_target)
         return self.gain * ((s > 0.0) - (s < 0.0))
