@@ -28,6 +28,7 @@
 # swingup.gain: Swing-up command magnitude (eq. 8) [u] range [0, 10]
 # swingup.omega: Pendulum natural frequency of eq. 8; 0 takes sqrt(d/a) of the model [rad/s] range [0, 100]
 # swingup.energy_target: E/d the swing-up drives to; a small margin passes the top with some speed when omega is off range [-0.5, 0.5]
+# swingup.max_arm_speed: Above this arm speed the swing-up withholds commands that would speed the arm up further [rad/s] range [0.1, 1000]
 # swingup.kick_speed: Start kick below this |theta_dot| near hanging [rad/s] range [0, 10]
 # command_limit: Saturation of every command [u] range [0, 10]
 # deadzone.phi: Arm errors below this count as zero (the seed's dead zone; 0 is off) [rad] range [0, 1]
@@ -77,6 +78,7 @@ furuta_controller:
       gain: 0.15
       omega: 0.0
       energy_target: 0.0
+      max_arm_speed: 8.0
       kick_speed: 0.05
     command_limit: 1.0
     deadzone:

@@ -1,8 +1,9 @@
 name: seed
 description: >-
-  The seed's experiment: swing-up from hanging at rest, excitation by arm
-  reference changes, then the limit cycle without compensation, with
-  friction compensation, and with compensation and integral action.
+  The seed's experiment (fig. 6-7): swing-up from hanging at rest, RLS
+  estimation excited by arm reference changes, then the limit cycle without
+  compensation (still estimating), with adaptive friction compensation, and
+  with compensation and integral action.
 duration_s: 76
 params: [seed_like_plant.yaml]
 phases:
@@ -12,17 +13,16 @@ phases:
   - {name: balance_comp, start_s: 40, end_s: 56}
   - {name: balance_comp_integral, start_s: 60, end_s: 76}
 events:
-  # Until the RLS estimator runs, compensation uses fixed coefficients: the
-  # seed-like plant's true arm friction (params/seed_like_plant.yaml).
   - at_s: 0
     set:
       furuta_controller:
         compensation.enabled: false
-        compensation.source: fixed
-        compensation.coulomb: 0.03
-        compensation.viscous: 0.002
-        compensation.offset: 0.003
+        compensation.source: estimator
         integral.enabled: false
+      furuta_friction:
+        enabled: true
+        friction_model: coulomb_viscous_offset
+        forgetting: 0.9999
   - {at_s: 8, set: {furuta_controller: {reference.phi: 0.3}}}
   - {at_s: 10, set: {furuta_controller: {reference.phi: -0.3}}}
   - {at_s: 12, set: {furuta_controller: {reference.phi: 0.3}}}

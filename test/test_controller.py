@@ -131,7 +131,7 @@ def test_controller_swings_up_with_the_law():
     swing = c.config.swing
     for x, out in zip(c.inputs, c.outputs):
         assert out.mode == SWING_UP
-        assert out.u_swing == swing.command(x[0], x[1])
+        assert out.u_swing == swing.command(x[0], x[1], x[3])
         assert out.u == out.u_swing
         assert out.energy == pytest.approx(swing.energy(x[0], x[1]))
 
@@ -366,7 +366,9 @@ def test_offline_robustness_over_50_draws():
 
 # --------------------------------------------------------------------------- integral action
 def _arm_error_after_settling(integral):
-    plant = make_plant(**{"arm_friction.offset": 0.01})
+    # Upright at start: a constant bias on a frictionless arm spins it during a
+    # swing-up; this is about the integral, not the swing-up.
+    plant = make_plant(initial_state=[0.0, 0.0, 0.0, 0.0], **{"arm_friction.offset": 0.01})
     c = Controller(config(**{"integral.enabled": integral}))
     run = run_closed_loop(plant, c, 40.0)
     assert run.catch_time is not None and run.catch_time < 5.0
@@ -513,15 +515,11 @@ def test_reference_profile_step_is_a_limited_move_that_stops_on_target(target):
         assert cruise.size * h == pytest.approx(d / speed - speed / accel, abs=3 * h)
 
 
-@pytest.mark.xfail(strict=True, reason="suspected bug: the discrete braking law "
-                   "(wanted = sqrt(2 a |e|) before a position update of v h) brakes about "
-                   "v h / 2 too late; the profile passes the target by up to speed h / 2 "
-                   "and rings about it for ~0.25 s before it snaps onto it")
 @pytest.mark.parametrize("target", [0.5, math.pi])
 def test_reference_profile_from_rest_does_not_pass_the_target(target):
     # The old rate limiter never went beyond the requested reference; a
-    # trapezoidal move from rest should not either (measured: it passes 0.5
-    # by 5.0e-3 rad and pi by 1.0e-2 rad).
+    # trapezoidal move from rest does not either, since the braking curve is
+    # the discrete one (it passed 0.5 by 5.0e-3 rad with the continuous one).
     r, _ = _profile_run((0.0, 0.0), target)
     assert r.max() <= target + 1e-9
 

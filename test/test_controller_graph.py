@@ -149,3 +149,27 @@ def test_furuta_run_refuses_bad_input_in_one_line(isolated_env, tmp_path):
         assert out.returncode == 1
         lines = out.stderr.strip().splitlines()
         assert len(lines) == 1 and "error" in lines[0], out.stderr
+
+
+def test_reference_topic_moves_the_tracked_reference(graph):
+    from std_msgs.msg import Float64
+    from furuta_common.qos import LATCHED_QOS
+    group, client = graph
+    group.start("controller", node_argv("furuta_control.controller_node",
+                                        [PARAMS / "furuta_controller.yaml"]))
+    status = client.collect(Float64MultiArray, topics.CONTROLLER_STATUS)
+    states = client.publisher(JointState, topics.JOINT_STATES)
+    reference = client.publisher(Float64, topics.REFERENCE, LATCHED_QOS)
+    client.wait_for(lambda: client.node.count_subscribers(topics.JOINT_STATES) >= 1, 20.0,
+                    "controller subscription")
+    reference.publish(Float64(data=0.5))
+    client.spin_for(0.3)
+    for k in range(300):                      # upright at rest: caught, then tracking
+        states.publish(msgs.joint_state(k * 10_000_000, (0.0, 0.0, 0.0, 0.0)))
+        client.spin_for(0.002)
+    client.spin_for(0.3)
+    answered = [s.data for s in status if not math.isnan(s.data[LAYOUT.index("sample_stamp_s")])]
+    assert answered[-1][LAYOUT.index("mode")] == 1
+    assert answered[-1][LAYOUT.index("reference")] == pytest.approx(0.5, abs=1e-9)
+    ramp = [a[LAYOUT.index("reference")] for a in answered]
+    assert np.all(np.diff(ramp) <= 2.0 * 0.01 + 1e-12)   # the speed limit, 2 rad/s

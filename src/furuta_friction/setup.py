@@ -18,7 +18,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            
+            'furuta_friction_estimator = furuta_friction.estimator_node:main'
         ],
     },
 )

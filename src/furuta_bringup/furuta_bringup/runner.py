@@ -36,8 +36,10 @@ from .tables import TABLES
 
 PLANT_NODE = "furuta_sim"
 CONTROLLER_NODE = "furuta_controller"
+ESTIMATOR_NODE = "furuta_friction"
 _NODE_MODULES = {PLANT_NODE: "furuta_sim.plant_node",
-                 CONTROLLER_NODE: "furuta_control.controller_node"}
+                 CONTROLLER_NODE: "furuta_control.controller_node",
+                 ESTIMATOR_NODE: "furuta_friction.estimator_node"}
 
 
 @dataclass
@@ -189,9 +191,10 @@ def _wait_for_graph(client: GraphClient, group: ProcessGroup) -> None:
         if group.failed():
             raise GraphError("a node exited at start")
         node = client.node
-        return (node.count_subscribers(topics.JOINT_STATES) >= 2
+        return (node.count_subscribers(topics.JOINT_STATES) >= 3
                 and node.count_publishers(topics.COMMAND) >= 1
-                and node.count_subscribers(topics.COMMAND) >= 1)
+                and node.count_subscribers(topics.COMMAND) >= 2
+                and node.count_subscribers(topics.FRICTION_ESTIMATE) >= 1)
     client.wait_for_nodes(list(_NODE_MODULES), timeout_s=60.0)
     client.wait_for(ready, 60.0, "the nodes' topics to connect")
 

@@ -32,3 +32,16 @@ CONTROLLER_STATUS_LAYOUT = ("mode", "u", "u_lqr", "u_ff", "u_int", "u_comp", "u_
                             "integral", "l_r", "L_theta", "L_theta_dot", "L_phi",
                             "L_phi_dot", "reference", "phi_offset", "energy",
                             "sample_stamp_s")
+
+#: std_msgs/Float64MultiArray: the friction estimate, FRICTION_ESTIMATE_LAYOUT.
+FRICTION_ESTIMATE = "/furuta/friction/estimate"
+#: data layout of FRICTION_ESTIMATE: the model's index in
+#: furuta_friction.models.FRICTION_MODELS (0 coulomb, 1 coulomb_viscous,
+#: 2 coulomb_offset, 3 coulomb_viscous_offset); the coefficients (u, u/(rad/s),
+#: u; NaN where the model has none) and their covariance diagonal; the
+#: friction predicted at the newest arm velocity (u) and that velocity
+#: (rad/s); the number of updates so far; the newest measurement of f (u,
+#: NaN when the sample was not used); the stamp (s) of the newest state.
+FRICTION_ESTIMATE_LAYOUT = ("model", "coulomb", "viscous", "offset", "var_coulomb",
+                            "var_viscous", "var_offset", "friction_now", "velocity",
+                            "updates", "measurement", "stamp_s")

@@ -80,6 +80,8 @@ CONTROL_TABLE = ParamTable(
                   "sqrt(d/a) of the model", "rad/s", 0.0, 100.0),
         ParamSpec("swingup.energy_target", 0.0, "E/d the swing-up drives to; a small "
                   "margin passes the top with some speed when omega is off", "", -0.5, 0.5),
+        ParamSpec("swingup.max_arm_speed", 8.0, "Above this arm speed the swing-up "
+                  "withholds commands that would speed the arm up further", "rad/s", 0.1, 1000.0),
         ParamSpec("swingup.kick_speed", 0.05, "Start kick below this |theta_dot| near hanging",
                   "rad/s", 0.0, 10.0),
         ParamSpec("command_limit", 1.0, "Saturation of every command", "u", 0.0, 10.0),
@@ -137,7 +139,8 @@ def config_from_values(values: Mapping[str, Any]) -> ControllerConfig:
         l_r=l_r,
         swing=SwingUp(gain=values["swingup.gain"], omega=omega,
                       kick_speed=values["swingup.kick_speed"],
-                      energy_target=values["swingup.energy_target"]),
+                      energy_target=values["swingup.energy_target"],
+                      max_arm_speed=values["swingup.max_arm_speed"]),
         catch_theta=values["catch.theta"], catch_theta_dot=values["catch.theta_dot"],
         catch_phi_dot=values["catch.phi_dot"], catch_max_command=values["catch.max_command"],
         fall_theta=values["fall.theta"], command_limit=values["command_limit"],
@@ -148,7 +151,8 @@ def config_from_values(values: Mapping[str, Any]) -> ControllerConfig:
             enabled=values["compensation.enabled"],
             model="coulomb_viscous_offset",
             coefficients=(values["compensation.coulomb"], values["compensation.viscous"],
-                          values["compensation.offset"])),
+                          values["compensation.offset"]),
+            source=values["compensation.source"]),
         arm_limit=values["safety.arm_limit"],
         reset_phi_at_catch=values["reset_phi_at_catch"],
         reference_rate=values["reference.rate_limit"],

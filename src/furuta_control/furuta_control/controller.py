@@ -41,16 +41,23 @@ MODE_NAMES = {SWING_UP: "swing_up", BALANCE: "balance", FAULT: "fault"}
 
 @dataclass(frozen=True)
 class Compensation:
-    """Friction compensation f_hat(v) = phi(v)' beta of a friction model (u)."""
+    """Friction compensation f_hat(v) = phi(v)' beta of a friction model (u).
+
+    ``source`` "fixed" uses ``coefficients``; "estimator" uses the newest
+    estimate handed to :meth:`Controller.set_estimate` (zero until one came).
+    """
 
     enabled: bool = False
     model: str = "coulomb_viscous_offset"
     coefficients: tuple[float, ...] = (0.0, 0.0, 0.0)
+    source: str = "fixed"
 
-    def at(self, velocity: float) -> float:
+    def at(self, velocity: float, estimate: Optional[tuple[float, ...]] = None) -> float:
         """The compensation term for the arm velocity ``velocity`` (rad/s), u."""
         if not self.enabled:
             return 0.0
+        if self.source == "estimator":
+            return evaluate(self.model, estimate, velocity) if estimate is not None else 0.0
         return evaluate(self.model, self.coefficients, velocity)
 
 
@@ -116,6 +123,11 @@ class Controller:
         self.phi_offset = 0.0
         self.profile = ReferenceProfile(self.config.reference_rate, self.config.reference_accel)
         self.latched_fault: Optional[str] = None
+        self.estimate: Optional[tuple[float, ...]] = None
+
+    def set_estimate(self, coulomb: float, viscous: float, offset: float) -> None:
+        """The newest friction estimate (u, u/(rad/s), u); non-finite parts count as 0."""
+        self.estimate = tuple(v if math.isfinite(v) else 0.0 for v in (coulomb, viscous, offset))
 
     def configure(self, config: ControllerConfig) -> None:
         """Swap in a new configuration; mode, integral and offset are kept."""
@@ -162,7 +174,7 @@ class Controller:
             self.integral = 0.0
         if self.mode != BALANCE:
             self.mode = SWING_UP
-            u_swing = c.swing.command(theta, theta_dot)
+            u_swing = c.swing.command(theta, theta_dot, phi_dot)
             u = _saturate(u_swing, c.command_limit)
             return ControlOutput(u, SWING_UP, u_swing=u_swing, integral=self.integral,
                                  phi_offset=self.phi_offset, energy=energy)
@@ -182,7 +194,7 @@ class Controller:
         u_lqr = -(L[0] * theta + L[1] * theta_dot + L[2] * phi + L[3] * phi_dot)
         u_ff = c.l_r * reference + L[3] * reference_velocity
         u_int = c.l_r * self.integral if c.integral_enabled else 0.0
-        u_comp = c.compensation.at(phi_dot)
+        u_comp = c.compensation.at(phi_dot, self.estimate)
         u_raw = u_lqr + u_ff + u_int + u_comp
         if abs(u_raw) < c.deadzone_u:
             u_raw = 0.0

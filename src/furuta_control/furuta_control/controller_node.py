@@ -3,8 +3,10 @@
 Topics
 ------
 subscribes ``/furuta/joint_states`` (every state is answered at once, so
-the controller adds no sample of delay) and ``/furuta/reference``
-(std_msgs/Float64, the arm reference, rad, latched);
+the controller adds no sample of delay), ``/furuta/reference``
+(std_msgs/Float64, the arm reference, rad, latched) and
+``/furuta/friction/estimate`` (the newest estimate, used when
+``compensation.source`` is ``estimator``);
 publishes ``/furuta/command`` (``[u, stamp of the state answered]``) and
 ``/furuta/controller/status`` (``CONTROLLER_STATUS_LAYOUT``).
 
@@ -35,6 +37,8 @@ from furuta_common.ros_params import NodeParameters
 from .control_params import CONTROL_TABLE, config_from_values
 from .controller import FAULT, ControlOutput, Controller, ControllerConfig
 
+_KEEP_ESTIMATES = 8
+
 
 class ControllerNode(Node):
     """The swing-up / balance controller on the graph."""
@@ -48,11 +52,14 @@ class ControllerNode(Node):
         self._last_state_wall = time.monotonic()
         self._last_stamp = 0.0
         self._silent = False
+        self._estimates: list[tuple[float, list[float]]] = []
         self._cmd_pub = self.create_publisher(Float64MultiArray, topics.COMMAND, RECORD_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, topics.CONTROLLER_STATUS,
                                                  STATUS_QOS)
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, CONTROL_QOS)
         self.create_subscription(Float64, topics.REFERENCE, self._on_reference, LATCHED_QOS)
+        self.create_subscription(Float64MultiArray, topics.FRICTION_ESTIMATE, self._on_estimate,
+                                 CONTROL_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
         # The state watchdog runs on wall (steady) time on purpose: in lockstep
         # simulated time stops when the states stop.
@@ -76,6 +83,17 @@ class ControllerNode(Node):
         else:
             self.get_logger().error(f"reference {msg.data} refused", throttle_duration_sec=1.0)
 
+    def _on_estimate(self, msg: Float64MultiArray) -> None:
+        layout = topics.FRICTION_ESTIMATE_LAYOUT
+        if len(msg.data) != len(layout):
+            self.get_logger().error("friction estimate with a wrong layout ignored",
+                                    throttle_duration_sec=5.0)
+            return
+        stamp = msg.data[layout.index("stamp_s")]
+        self._estimates.append((stamp, [msg.data[layout.index(n)]
+                                        for n in ("coulomb", "viscous", "offset")]))
+        del self._estimates[:-_KEEP_ESTIMATES]
+
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         self.controller.reset()
         response.success = True
@@ -87,6 +105,12 @@ class ControllerNode(Node):
         self._silent = False
         stamp = msgs.stamp_seconds(msg.header.stamp)
         self._last_stamp = stamp
+        # The newest estimate from samples before this one: in lockstep it has a
+        # whole cycle to arrive, so which estimate is used does not depend on
+        # which of the two nodes answered this sample first.
+        earlier = [e for t, e in self._estimates if t < stamp - 1e-6]
+        if earlier:
+            self.controller.set_estimate(*earlier[-1])
         x = msgs.read_joint_state(msg)
         if x is None:
             self.get_logger().error("unusable state (missing joint or non-finite): u = 0",

@@ -34,11 +34,23 @@ class ReferenceProfile:
             self.position += step
             self.velocity = step / h
             return self.position, self.velocity
-        # The fastest velocity from which the profile can still stop on the target.
-        wanted = math.copysign(min(self.speed, math.sqrt(2.0 * self.accel * abs(error))), error)
+        # The fastest velocity from which the discrete profile (position moved
+        # by the new velocity times h) can still stop on the target: the
+        # stopping distance is v^2 / (2a) + v h / 2, not the continuous v^2 / (2a).
         dv = self.accel * h
-        self.velocity += min(max(wanted - self.velocity, -dv), dv)
-        self.position += self.velocity * h
-        if (target - self.position) * error < 0.0 and abs(self.velocity) <= dv:
-            self.position, self.velocity = target, 0.0   # arrived: no chatter about it
+        braking = -0.5 * dv + math.sqrt(0.25 * dv * dv + 2.0 * self.accel * abs(error))
+        wanted = math.copysign(min(self.speed, braking), error)
+        previous = self.velocity
+        self.velocity += min(max(wanted - previous, -dv), dv)
+        moved = self.position + self.velocity * h
+        if (target - moved) * error <= 0.0 and abs(self.velocity) <= dv:
+            # Reaches the target within this step slowly enough to stop in
+            # one: land on it (the target is rarely on the profile's lattice,
+            # and rounding must not make it pass or chatter about it). The
+            # velocity drops to zero now if the accel limit allows, else next step.
+            self.position = target
+            if abs(previous) <= dv:
+                self.velocity = 0.0
+            return target, self.velocity
+        self.position = moved
         return self.position, self.velocity

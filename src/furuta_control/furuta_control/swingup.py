@@ -36,6 +36,8 @@ class SwingUp:
         Natural frequency of the pendulum, rad/s.
     kick_speed : float
         Below this |theta_dot|, near hanging, the start kick acts, rad/s.
+    max_arm_speed : float
+        Above this |phi_dot| no command accelerates the arm further, rad/s.
     energy_target : float
         The E/d the law drives to (0: exactly the upright energy). A small
         positive margin makes the pendulum pass the top with some speed even
@@ -46,15 +48,25 @@ class SwingUp:
     omega: float
     kick_speed: float = 0.05
     energy_target: float = 0.0
+    max_arm_speed: float = math.inf
 
     def energy(self, theta: float, theta_dot: float) -> float:
         """E/d: 0 upright at rest, -2 hanging at rest (dimensionless)."""
         return math.cos(theta) - 1.0 + theta_dot * theta_dot / (2.0 * self.omega * self.omega)
 
-    def command(self, theta: float, theta_dot: float) -> float:
-        """The swing-up command for the pendulum's (theta rad, theta_dot rad/s), u."""
+    def command(self, theta: float, theta_dot: float, phi_dot: float = 0.0) -> float:
+        """The swing-up command for (theta rad, theta_dot rad/s), arm at phi_dot rad/s, u.
+
+        Beyond ``max_arm_speed`` a command that would speed the arm up
+        further is withheld (0): without arm friction bang-bang pumping
+        otherwise spins the arm up without bound.
+        """
         c = math.cos(theta)
         if c < _NEAR_HANGING_COS and abs(theta_dot) < self.kick_speed:
-            return self.gain
-        s = c * theta_dot * (self.energy(theta, theta_dot) - self.energy_target)
-        return self.gain * ((s > 0.0) - (s < 0.0))
+            u = self.gain
+        else:
+            s = c * theta_dot * (self.energy(theta, theta_dot) - self.energy_target)
+            u = self.gain * ((s > 0.0) - (s < 0.0))
+        if abs(phi_dot) > self.max_arm_speed and u * phi_dot > 0.0:
+            return 0.0
+        return u

@@ -1,0 +1,110 @@
+"""The friction estimator node: RLS on every state interval, estimate published.
+
+Subscribes ``/furuta/joint_states`` and ``/furuta/command``; for each new
+state x_k it pairs the previous state x_{k-1} with the command that
+answered it (``data[1]`` = x_{k-1}'s stamp) and updates the estimate
+(:class:`furuta_friction.rls.FrictionEstimator`). Publishes
+``/furuta/friction/estimate`` (``FRICTION_ESTIMATE_LAYOUT``) after every
+state. The controller evaluates the compensation itself from the newest
+estimate, so the estimator adds no hop to the control loop.
+"""
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from typing import Optional
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from furuta_common import msgs, topics
+from furuta_common.node_main import run_node
+from furuta_common.qos import CONTROL_QOS, RECORD_QOS
+from furuta_common.ros_params import NodeParameters
+
+from .estimator_params import ESTIMATOR_TABLE, settings_from_values
+from .models import FRICTION_MODELS
+from .rls import EstimatorSettings, FrictionEstimator
+
+_KEEP_COMMANDS = 50
+
+
+class EstimatorNode(Node):
+    """Adaptive friction estimate on the graph."""
+
+    def __init__(self, node_name: str = ESTIMATOR_TABLE.node) -> None:
+        super().__init__(node_name)
+        self.params: NodeParameters[EstimatorSettings] = NodeParameters(
+            self, ESTIMATOR_TABLE, prepare=settings_from_values, apply=self._apply)
+        self.estimator = FrictionEstimator(self.params.derived)
+        self._commands: OrderedDict[float, float] = OrderedDict()
+        self._previous: Optional[tuple[float, tuple]] = None
+        self.skipped_gaps = 0
+        self._pub = self.create_publisher(Float64MultiArray, topics.FRICTION_ESTIMATE, RECORD_QOS)
+        # Every state and command: RECORD_QOS's deep history, since a missed
+        # command costs an update.
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, RECORD_QOS)
+        self.create_subscription(Float64MultiArray, topics.COMMAND, self._on_command, RECORD_QOS)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+
+    def _apply(self, settings: EstimatorSettings, changed: set[str]) -> None:
+        self.estimator.configure(settings)
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.estimator.reset()
+        response.success = True
+        response.message = "estimate reset to its initial values and covariance"
+        return response
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            u, stamp = msgs.read_command(msg)
+        except ValueError:
+            return
+        if stamp is None or not (math.isfinite(u) and math.isfinite(stamp)):
+            return
+        self._commands[round(stamp, 6)] = u
+        while len(self._commands) > _KEEP_COMMANDS:
+            self._commands.popitem(last=False)
+
+    def _on_state(self, msg: JointState) -> None:
+        x = msgs.read_joint_state(msg)
+        stamp = msgs.stamp_seconds(msg.header.stamp)
+        measurement = math.nan
+        if x is not None and self._previous is not None:
+            prev_stamp, prev_x = self._previous
+            gap = stamp - prev_stamp
+            h = self.params["sample_period_s"]
+            u = self._commands.get(round(prev_stamp, 6))
+            if abs(gap - h) > 0.1 * h or u is None:
+                self.skipped_gaps += 1
+            else:
+                y = self.estimator.update(prev_x, u, x)
+                measurement = math.nan if y is None else y
+        if x is not None:
+            self._previous = (stamp, x)
+        self._publish(x, stamp, measurement)
+
+    def _publish(self, x, stamp: float, measurement: float) -> None:
+        settings = self.estimator.settings
+        names = FRICTION_MODELS[settings.model]
+        beta = dict(zip(names, self.estimator.coefficients))
+        var = dict(zip(names, self.estimator.rls.P.diagonal()))
+        velocity = x[3] if x is not None else math.nan
+        now = self.estimator.friction_at(velocity) if x is not None else math.nan
+        row = [list(FRICTION_MODELS).index(settings.model)]
+        row += [beta.get(n, math.nan) for n in ("coulomb", "viscous", "offset")]
+        row += [var.get(n, math.nan) for n in ("coulomb", "viscous", "offset")]
+        row += [now, velocity, self.estimator.rls.updates, measurement, stamp]
+        self._pub.publish(msgs.float_array(row, topics.FRICTION_ESTIMATE_LAYOUT))
+
+
+def main(args: Optional[list[str]] = None) -> int:
+    """Entry point of ``furuta_friction_estimator``."""
+    return run_node(EstimatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
