@@ -88,9 +88,11 @@ def test_lockstep_times_out_and_holds_last_command(graph):
     responder.answer = False
     n = len(responder.states)
     client.wait_for(lambda: len(responder.states) >= n + 5, 10.0, "timeout advances")
-    last = status[-1].data
     layout = topics.SIM_STATUS_LAYOUT
-    assert last[layout.index("lockstep_timeouts")] >= 4
+    # The status is its own topic: it may arrive after the state of its sample.
+    client.wait_for(lambda: status[-1].data[layout.index("lockstep_timeouts")] >= 4, 10.0,
+                    "the timeouts counted in the status")
+    last = status[-1].data
     assert last[layout.index("command")] == pytest.approx(0.2)   # held
 
 
