@@ -1,5 +1,9 @@
 # Defaults of the furuta_controller node, generated from its parameter table by
 # `furuta params --write params`; do not edit, override in another file.
+# mode: auto: swing-up and balance; velocity: a PI loop holds the arm at velocity.target (friction measurement); off: u = 0 one of auto|velocity|off
+# velocity.target: Arm velocity held in velocity mode [rad/s] range [-20, 20]
+# velocity.kp: Velocity loop proportional gain [u/(rad/s)] range [0, 10]
+# velocity.ki: Velocity loop integral gain [u/rad] range [0, 100]
 # sample_period_s: Sample period h the gains are designed for (changeable online, as in the seed) [s] range [0.0005, 0.1]
 # discretisation: Discretisation of the linear model: exact zero-order hold or the seed's bilinear Phi with Gamma = B h one of zoh|bilinear
 # model.l: Pendulum length [m] range [0.001, 10]
@@ -35,6 +39,7 @@
 # deadzone.u: Balance commands below this are zeroed (0 is off) [u] range [0, 1]
 # compensation.enabled: Add the friction compensation to the balance command
 # compensation.source: estimator: the newest estimate on /furuta/friction/estimate; fixed: the coefficients below one of fixed|estimator
+# compensation.stick_speed: Below this arm speed the compensation acts in the direction the command asks the arm to move (0: sign of the measured velocity always) [rad/s] range [0, 1]
 # compensation.coulomb: Fixed model: Coulomb level [u] range [-1, 1]
 # compensation.viscous: Fixed model: viscous coefficient [u/(rad/s)] range [-1, 1]
 # compensation.offset: Fixed model: offset [u] range [-1, 1]
@@ -42,6 +47,11 @@
 # safety.state_timeout_periods: No state for this many periods h (wall time) gives u = 0 range [1, 10000]
 furuta_controller:
   ros__parameters:
+    mode: auto
+    velocity:
+      target: 0.0
+      kp: 0.05
+      ki: 0.5
     sample_period_s: 0.01
     discretisation: zoh
     model:
@@ -87,6 +97,7 @@ furuta_controller:
     compensation:
       enabled: false
       source: fixed
+      stick_speed: 0.02
       coulomb: 0.0
       viscous: 0.0
       offset: 0.0

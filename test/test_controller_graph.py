@@ -33,7 +33,7 @@ def _run(tmp_path, scenario_doc, seed=0):
 
 
 def test_caught_within_5_s_and_held_for_30_s(isolated_env, tmp_path):
-    signals, facts = _run(tmp_path, {"name": "hold", "duration_s": 36.0,
+    signals, facts, _ = _run(tmp_path, {"name": "hold", "duration_s": 36.0,
                                      "params": ["seed_like_plant.yaml"]})
     assert facts["samples"] >= 3590          # every sample answered and seen
     caught = np.flatnonzero(signals.mode == 1)
@@ -48,7 +48,7 @@ def test_caught_within_5_s_and_held_for_30_s(isolated_env, tmp_path):
 
 def test_live_q_and_r_change_retunes_and_stays_up(isolated_env, tmp_path):
     new_q = [2.0, 0, 0, 0, 0, 0.2, 0, 0, 0, 0, 5.0, 0, 0, 0, 0, 0.2]
-    signals, _ = _run(tmp_path, {
+    signals, _, _ = _run(tmp_path, {
         "name": "retune", "duration_s": 20.0, "params": ["seed_like_plant.yaml"],
         "events": [{"at_s": 10.0, "set": {"furuta_controller": {"lqr.Q": new_q,
                                                                  "lqr.R": 2.0}}}]})

@@ -64,3 +64,54 @@ def step_metrics(t: np.ndarray, y: np.ndarray, t_step: float, y0: float, y1: flo
     return {"rise_time_s": None if t10 is None or t90 is None else t90 - t10,
             "overshoot_pct": float(max(0.0, yy.max() - 1.0) * 100.0),
             "settling_time_s": settling}
+
+
+def settle_time(t: np.ndarray, value: np.ndarray, target: float, band: float,
+                t_start: float) -> Optional[float]:
+    """Time after ``t_start`` from which ``value`` stays within ``band`` (relative) of target."""
+    m = t >= t_start
+    tt, vv = t[m], value[m]
+    if tt.size == 0 or target == 0:
+        return None
+    outside = np.flatnonzero(np.abs(vv - target) > band * abs(target))
+    if outside.size == 0:
+        return 0.0
+    if outside[-1] == tt.size - 1:
+        return None
+    return float(tt[outside[-1] + 1] - t_start)
+
+
+def value_at(t: np.ndarray, value: np.ndarray, when: float) -> Optional[float]:
+    """The last value at or before ``when``; None if there is none."""
+    idx = np.flatnonzero(t <= when + 1e-9)
+    return float(value[idx[-1]]) if idx.size else None
+
+
+def friction_curve(t: np.ndarray, mode: np.ndarray, target: np.ndarray, velocity: np.ndarray,
+                   u: np.ndarray, *, velocity_mode: int = 3, settle_fraction: float = 0.5) -> list:
+    """The measured friction against velocity from the plateaus of a velocity sweep.
+
+    Each run of samples in velocity mode with one target is a plateau; its
+    last ``1 - settle_fraction`` gives the mean velocity (rad/s) and the mean
+    command (u), which at constant velocity is the friction.
+    """
+    points = []
+    in_mode = mode == velocity_mode
+    k = 0
+    n = t.size
+    while k < n:
+        if not in_mode[k]:
+            k += 1
+            continue
+        j = k
+        while j < n and in_mode[j] and target[j] == target[k]:
+            j += 1
+        start = k + int((j - k) * settle_fraction)
+        if j - start >= 5 and target[k] != 0.0:
+            points.append({"target_velocity": float(target[k]),
+                           "velocity": float(np.mean(velocity[start:j])),
+                           "friction": float(np.mean(u[start:j])),
+                           "friction_std": float(np.std(u[start:j])),
+                           "samples": int(j - start)})
+        k = j
+    return points

@@ -22,6 +22,7 @@ import yaml
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
+from std_srvs.srv import Trigger
 
 from furuta_common import msgs, topics
 from furuta_common.graph import GraphClient, GraphError
@@ -61,11 +62,14 @@ class RunSignals:
     t: np.ndarray            # sample stamps, s
     theta: np.ndarray        # measured, rad
     phi: np.ndarray          # measured, rad (absolute)
+    phi_dot: np.ndarray      # measured, rad/s
     mode: np.ndarray
     reference: np.ndarray    # rad, relative to the catch position
     phi_offset: np.ndarray   # rad
     u: np.ndarray
     status: np.ndarray       # the controller status rows
+    true: np.ndarray         # (n, 4) the simulated plant's true state (NaN if none)
+    estimate: np.ndarray     # friction estimate rows (FRICTION_ESTIMATE_LAYOUT)
 
 
 def parse_set(text: str) -> tuple[str, str, Any]:
@@ -108,8 +112,12 @@ def write_params(values: dict[str, dict[str, Any]], path: Path) -> None:
     path.write_text(text)
 
 
-def run_graph(options: RunOptions) -> tuple[RunSignals, dict]:
-    """Start the graph, play the scenario, stop it; return the signals and run facts."""
+def run_graph(options: RunOptions) -> tuple[RunSignals, dict, dict[str, dict[str, Any]]]:
+    """Start the graph, play the scenario, stop it.
+
+    Returns the signals, facts of the run (samples, wall time, ...) and every
+    node's start-up parameter values.
+    """
     options.run_dir.mkdir(parents=True, exist_ok=True)
     values = node_values(options)
     params_file = options.run_dir / "params.yaml"
@@ -142,7 +150,7 @@ def run_graph(options: RunOptions) -> tuple[RunSignals, dict]:
     facts = {"samples": int(signals.t.size), "wall_time_s": wall,
              "realtime_factor": options.scenario.duration_s / wall if wall > 0 else None,
              "params_file": str(params_file)}
-    return signals, facts
+    return signals, facts, values
 
 
 def _logs(group: ProcessGroup) -> str:
@@ -158,6 +166,8 @@ class _Collector:
     def __init__(self, client: GraphClient) -> None:
         self.states = client.collect(JointState, topics.JOINT_STATES, RECORD_QOS)
         self.status = client.collect(Float64MultiArray, topics.CONTROLLER_STATUS, RECORD_QOS)
+        self.truth = client.collect(JointState, topics.SIM_TRUE_STATE, RECORD_QOS)
+        self.estimates = client.collect(Float64MultiArray, topics.FRICTION_ESTIMATE, RECORD_QOS)
         self.clock_ns = -1
         client.node.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
 
@@ -181,9 +191,20 @@ class _Collector:
         st = np.array(rows) if rows else np.zeros((0, len(layout)))
         x = np.array(xs) if xs else np.zeros((0, 4))
         col = {name: st[:, i] for i, name in enumerate(layout)}
-        return RunSignals(t=col["sample_stamp_s"], theta=x[:, 0], phi=x[:, 2],
+        true_by_stamp = {}
+        for m in self.truth:
+            xt = msgs.read_joint_state(m)
+            if xt is not None:
+                true_by_stamp[round(msgs.stamp_seconds(m.header.stamp), 6)] = xt
+        nan4 = (np.nan,) * 4
+        true = np.array([true_by_stamp.get(round(t, 6), nan4) for t in col["sample_stamp_s"]])
+        est_width = len(topics.FRICTION_ESTIMATE_LAYOUT)
+        est = np.array([list(m.data) for m in self.estimates if len(m.data) == est_width]) \
+            if self.estimates else np.zeros((0, est_width))
+        return RunSignals(t=col["sample_stamp_s"], theta=x[:, 0], phi=x[:, 2], phi_dot=x[:, 3],
                           mode=col["mode"].astype(int), reference=col["reference"],
-                          phi_offset=col["phi_offset"], u=col["u"], status=st)
+                          phi_offset=col["phi_offset"], u=col["u"], status=st,
+                          true=true.reshape(-1, 4), estimate=est.reshape(-1, est_width))
 
 
 def _wait_for_graph(client: GraphClient, group: ProcessGroup) -> None:
@@ -205,6 +226,11 @@ def _apply(client: GraphClient, scenario: Scenario, t: float) -> None:
         if not ok:
             raise GraphError(f"at t = {t} s {node} refused {changes}: {reason}")
         progress(f"  t = {t:6.2f} s  {node}: " + ", ".join(f"{k}={v}" for k, v in changes.items()))
+    for service in scenario.calls_at(t):
+        response = client.call(Trigger, service)
+        if not response.success:
+            raise GraphError(f"at t = {t} s {service} failed: {response.message}")
+        progress(f"  t = {t:6.2f} s  called {service}")
 
 
 def _play(client: GraphClient, group: ProcessGroup, collected: _Collector,
@@ -222,8 +248,7 @@ def _play(client: GraphClient, group: ProcessGroup, collected: _Collector,
                     raise GraphError("a node exited during the run")
                 return collected.clock_ns >= target_ns
             client.wait_for(reached, 60.0 + 20.0 * t, f"simulated time {t} s")
-            if t < scenario.duration_s or scenario.changes_at(t):
-                _apply(client, scenario, t)
+            _apply(client, scenario, t)
     else:
         start = time.monotonic()
         for t in marks:

@@ -11,8 +11,11 @@ A scenario file (YAML)::
     events:                             # parameter changes, through the nodes'
       - at_s: 36                        # standard parameter services
         set: {furuta_controller: {compensation.enabled: true}}
+      - at_s: 40                        # std_srvs/Trigger services, by name
+        call: [/furuta_friction/reset]
 
-Events at the same time for one node are applied atomically.
+Events at the same time for one node are applied atomically; calls follow
+the parameter changes of their time.
 """
 from __future__ import annotations
 
@@ -40,6 +43,7 @@ class Phase:
 class Event:
     at_s: float
     changes: dict[str, dict[str, Any]]      # node -> {param: value}
+    calls: tuple[str, ...] = ()             # Trigger services
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,10 @@ class Scenario:
     def event_times(self) -> list[float]:
         """Distinct event times, sorted, s."""
         return sorted({e.at_s for e in self.events})
+
+    def calls_at(self, t: float) -> list[str]:
+        """Trigger services to call at time ``t``, in file order."""
+        return [c for e in self.events if e.at_s == t for c in e.calls]
 
     def changes_at(self, t: float) -> dict[str, dict[str, Any]]:
         """Every change at time ``t``, merged per node."""
@@ -92,7 +100,9 @@ def parse_scenario(doc: Any, source: str = "<scenario>") -> Scenario:
         duration = float(doc["duration_s"])
         phases = tuple(Phase(str(p["name"]), float(p["start_s"]), float(p["end_s"]))
                        for p in doc.get("phases", []))
-        events = tuple(Event(float(e["at_s"]), {str(n): dict(v) for n, v in e["set"].items()})
+        events = tuple(Event(float(e["at_s"]),
+                             {str(n): dict(v) for n, v in (e.get("set") or {}).items()},
+                             tuple(str(c) for c in e.get("call", [])))
                        for e in doc.get("events", []))
     except (KeyError, TypeError, ValueError) as exc:
         raise ScenarioError(f"{source}: malformed scenario ({exc})") from None

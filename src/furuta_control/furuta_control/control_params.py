@@ -37,6 +37,14 @@ def _cross_check(values: Mapping[str, Any]) -> Optional[str]:
 CONTROL_TABLE = ParamTable(
     node="furuta_controller",
     specs=[
+        ParamSpec("mode", "auto", "auto: swing-up and balance; velocity: a PI loop holds "
+                  "the arm at velocity.target (friction measurement); off: u = 0", "",
+                  choices=("auto", "velocity", "off")),
+        ParamSpec("velocity.target", 0.0, "Arm velocity held in velocity mode", "rad/s",
+                  -20.0, 20.0),
+        ParamSpec("velocity.kp", 0.05, "Velocity loop proportional gain", "u/(rad/s)",
+                  0.0, 10.0),
+        ParamSpec("velocity.ki", 0.5, "Velocity loop integral gain", "u/rad", 0.0, 100.0),
         ParamSpec("sample_period_s", 0.01, "Sample period h the gains are designed for "
                   "(changeable online, as in the seed)", "s", 0.0005, 0.1),
         ParamSpec("discretisation", "zoh", "Discretisation of the linear model: exact "
@@ -94,6 +102,9 @@ CONTROL_TABLE = ParamTable(
         ParamSpec("compensation.source", "fixed", "estimator: the newest estimate on "
                   "/furuta/friction/estimate; fixed: the coefficients below", "",
                   choices=("fixed", "estimator")),
+        ParamSpec("compensation.stick_speed", 0.02, "Below this arm speed the compensation "
+                  "acts in the direction the command asks the arm to move (0: sign of the "
+                  "measured velocity always)", "rad/s", 0.0, 1.0),
         ParamSpec("compensation.coulomb", 0.0, "Fixed model: Coulomb level", "u", -1.0, 1.0),
         ParamSpec("compensation.viscous", 0.0, "Fixed model: viscous coefficient",
                   "u/(rad/s)", -1.0, 1.0),
@@ -152,9 +163,12 @@ def config_from_values(values: Mapping[str, Any]) -> ControllerConfig:
             model="coulomb_viscous_offset",
             coefficients=(values["compensation.coulomb"], values["compensation.viscous"],
                           values["compensation.offset"]),
-            source=values["compensation.source"]),
+            source=values["compensation.source"],
+            stick_speed=values["compensation.stick_speed"]),
         arm_limit=values["safety.arm_limit"],
         reset_phi_at_catch=values["reset_phi_at_catch"],
         reference_rate=values["reference.rate_limit"],
         reference_accel=values["reference.accel_limit"],
+        operating_mode=values["mode"], velocity_target=values["velocity.target"],
+        velocity_kp=values["velocity.kp"], velocity_ki=values["velocity.ki"],
     )
