@@ -1,0 +1,122 @@
+"""The seed's friction experiments on the graph: seed-like plant, lockstep, five seeds.
+
+Each scenario runs once per seed (module-scoped), through the same runner
+as ``furuta run``, on a ROS domain of its own.
+"""
+import os
+
+import numpy as np
+import pytest
+
+from conftest import next_domain
+from furuta_bringup.runner import RunOptions, run_graph
+from furuta_bringup.scenario import load_scenario, parse_scenario
+from furuta_bringup.verb_run import summarise
+from furuta_sim.effects import SEED_NOISE_SIGMA
+
+pytestmark = pytest.mark.graph
+SEEDS = (1, 2, 3, 4, 5)
+FRICTIONLESS = [f"furuta_sim.arm_friction.{name}=0.0"
+                for name in ("coulomb", "viscous", "offset", "stiction")]
+SIGMA_PHI = SEED_NOISE_SIGMA[2]
+
+
+def _run(tmp_path_factory, scenario, seed, sets=()):
+    os.environ["ROS_DOMAIN_ID"] = str(next_domain())
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    run_dir = tmp_path_factory.mktemp(f"{scenario.name}-{seed}")
+    signals, facts, values = run_graph(RunOptions(scenario=scenario, run_dir=run_dir,
+                                                  seed=seed, sets=list(sets)))
+    return summarise(signals, scenario, values["furuta_sim"])
+
+
+@pytest.fixture(scope="module")
+def seed_runs(tmp_path_factory):
+    scenario = load_scenario("seed")
+    return {seed: _run(tmp_path_factory, scenario, seed) for seed in SEEDS}
+
+
+@pytest.fixture(scope="module")
+def frictionless_runs(tmp_path_factory):
+    scenario = parse_scenario({"name": "frictionless", "duration_s": 36.0,
+                               "params": ["seed_like_plant.yaml"],
+                               "phases": [{"name": "balance_no_comp", "start_s": 20.0,
+                                           "end_s": 36.0}]})
+    return {seed: _run(tmp_path_factory, scenario, seed, FRICTIONLESS) for seed in SEEDS}
+
+
+@pytest.fixture(scope="module")
+def rls_runs(tmp_path_factory):
+    scenario = load_scenario("rls_convergence")
+    return {seed: _run(tmp_path_factory, scenario, seed) for seed in SEEDS}
+
+
+@pytest.fixture(scope="module")
+def sweep_runs(tmp_path_factory):
+    scenario = load_scenario("friction_sweep")
+    return {seed: _run(tmp_path_factory, scenario, seed) for seed in SEEDS}
+
+
+def _phase(result, name):
+    return next(p for p in result["phases"] if p["name"] == name)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_limit_cycle_is_a_friction_effect(seed_runs, frictionless_runs, seed):
+    with_friction = _phase(seed_runs[seed], "balance_no_comp")
+    without = _phase(frictionless_runs[seed], "balance_no_comp")
+    ratio = with_friction["phi_rms_true"] / without["phi_rms_true"]
+    print(f"\nseed {seed}: arm RMS with/without friction {ratio:.2f}x (true state), "
+          f"{with_friction['phi_rms'] / without['phi_rms']:.2f}x (measured)")
+    assert ratio >= 3.0
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_compensation_cuts_the_limit_cycle(seed_runs, seed):
+    result = seed_runs[seed]
+    assert result["catch_time_s"] is not None and result["catch_time_s"] < 5.0
+    off, on = _phase(result, "balance_no_comp"), _phase(result, "balance_comp")
+    ratio = off["phi_rms_true"] / on["phi_rms_true"]
+    print(f"\nseed {seed}: compensation cuts arm RMS {ratio:.2f}x (true state), "
+          f"{off['phi_rms'] / on['phi_rms']:.2f}x (measured, noise included)")
+    assert ratio >= 3.0
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_integral_action_removes_the_mean_arm_error(seed_runs, seed):
+    phase = _phase(seed_runs[seed], "balance_comp_integral")
+    print(f"\nseed {seed}: mean arm error with integral {phase['phi_mean_error']:.2e} rad")
+    assert abs(phase["phi_mean_error"]) < 2.0 * SIGMA_PHI
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_rls_converges_with_excitation(rls_runs, seed):
+    est = rls_runs[seed]["friction_estimate"]
+    true = est["true"]["coulomb"]
+    print(f"\nseed {seed}: coulomb {est['coulomb_at_6_s']:.4f} at 6 s, "
+          f"{est['coulomb_at_15_s']:.4f} at 15 s (plant {true}); within 10 % after "
+          f"{est['coulomb_within_10pct_s']} s, 5 % after {est['coulomb_within_5pct_s']} s")
+    assert abs(est["coulomb_at_6_s"] / true - 1.0) < 0.10
+    assert abs(est["coulomb_at_15_s"] / true - 1.0) < 0.05
+    assert est["coulomb_within_5pct_s"] is not None and est["coulomb_within_5pct_s"] <= 15.0
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_rls_without_excitation_stays_bounded(rls_runs, seed):
+    from furuta_friction.estimator_params import ESTIMATOR_TABLE
+    est = rls_runs[seed]["friction_estimate"]
+    quiet = est["no_excitation"]
+    true = est["true"]["coulomb"]
+    assert quiet["var_coulomb_max"] <= ESTIMATOR_TABLE.defaults()["max_trace"]
+    assert 0.0 <= quiet["coulomb_min"] and quiet["coulomb_max"] <= 2.0 * true
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_friction_sweep_recovers_the_friction_curve(sweep_runs, seed):
+    curve = sweep_runs[seed]["friction_curve"]
+    assert len(curve) == 14
+    worst = max(abs(p["relative_error"]) for p in curve)
+    print(f"\nseed {seed}: friction curve within {100 * worst:.1f} % at every velocity")
+    assert worst <= 0.10
+    speeds = sorted({round(abs(p["target_velocity"]), 3) for p in curve})
+    assert speeds == [0.1, 0.2, 0.5, 1.0, 2.0, 3.0, 4.0]
