@@ -139,6 +139,7 @@ def test_windup_guard_with_collinear_offset_and_one_sign_velocity():
         if k % 500 == 0:
             assert_healthy(est.rls.P, 10.0)
     assert_healthy(est.rls.P, 10.0)
+    assert np.trace(est.rls.P) == pytest.approx(10.0)      # the guard binds: windup pressure
     assert np.all(np.isfinite(est.coefficients))
     assert np.all(np.abs(est.coefficients) < 1.0)
     # The identifiable combination is learnt ...
@@ -294,7 +295,7 @@ def test_each_model_converges_to_its_least_squares_friction(model, friction_data
     # least-squares fit of the true friction by this model (plus the decayed prior).
     lam, N = s.rls.forgetting, len(samples)
     w = lam ** np.arange(N - 1, -1, -1)
-    Phi = np.array([regressor(model, vk) for vk in v])
+    Phi = np.array([regressor(model, float(vk)) for vk in v])
     prior = lam ** N / s.rls.initial_covariance
     A = Phi.T @ (w[:, None] * Phi) + prior * np.eye(len(names))
     expected = np.linalg.solve(A, Phi.T @ (w * f))

@@ -4,16 +4,19 @@ Subscribes ``/furuta/joint_states`` and ``/furuta/command``; for each new
 state x_k it pairs the previous state x_{k-1} with the command that
 answered it (``data[1]`` = x_{k-1}'s stamp) and updates the estimate
 (:class:`furuta_friction.rls.FrictionEstimator`). Publishes
-``/furuta/friction/estimate`` (``FRICTION_ESTIMATE_LAYOUT``) after every
-state. The controller evaluates the compensation itself from the newest
+``/furuta/friction/estimate`` (``FRICTION_ESTIMATE_LAYOUT``) once per
+state, when its interval is complete (a command and the next state can be
+ready in one executor wait, in either order). The controller evaluates the compensation itself from the newest
 estimate, so the estimator adds no hop to the control loop.
 """
 from __future__ import annotations
 
 import math
+import time
 from collections import OrderedDict
 from typing import Optional
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -29,6 +32,9 @@ from .models import FRICTION_MODELS
 from .rls import EstimatorSettings, FrictionEstimator
 
 _KEEP_COMMANDS = 50
+#: A command may be processed just after the next state (both ready in one
+#: executor wait); past this wall time its interval is given up.
+_COMMAND_GRACE_S = 0.005
 
 
 class EstimatorNode(Node):
@@ -41,6 +47,9 @@ class EstimatorNode(Node):
         self.estimator = FrictionEstimator(self.params.derived)
         self._commands: OrderedDict[float, float] = OrderedDict()
         self._previous: Optional[tuple[float, tuple]] = None
+        # Intervals whose command had not arrived with the next state (both can be
+        # ready in one executor wait, and the state's callback may run first).
+        self._waiting: OrderedDict[float, tuple[tuple, tuple, float, float]] = OrderedDict()
         self.skipped_gaps = 0
         self._pub = self.create_publisher(Float64MultiArray, topics.FRICTION_ESTIMATE, RECORD_QOS)
         # Every state and command: RECORD_QOS's deep history, since a missed
@@ -48,6 +57,9 @@ class EstimatorNode(Node):
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, RECORD_QOS)
         self.create_subscription(Float64MultiArray, topics.COMMAND, self._on_command, RECORD_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
+        # Wall time on purpose: how long a command may trail the next state.
+        self.create_timer(_COMMAND_GRACE_S / 2, self._flush_waiting,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _apply(self, settings: EstimatorSettings, changed: set[str]) -> None:
         self.estimator.configure(settings)
@@ -65,9 +77,23 @@ class EstimatorNode(Node):
             return
         if stamp is None or not (math.isfinite(u) and math.isfinite(stamp)):
             return
-        self._commands[round(stamp, 6)] = u
+        key = round(stamp, 6)
+        self._commands[key] = u
         while len(self._commands) > _KEEP_COMMANDS:
             self._commands.popitem(last=False)
+        interval = self._waiting.pop(key, None)
+        if interval is not None:
+            prev_x, x, x_stamp, _ = interval
+            y = self.estimator.update(prev_x, u, x)
+            self._publish(x, x_stamp, math.nan if y is None else y)
+
+    def _flush_waiting(self) -> None:
+        """Give up on intervals whose command is overdue: publish them unused."""
+        now = time.monotonic()
+        for key in [k for k, w in self._waiting.items() if now - w[3] > _COMMAND_GRACE_S]:
+            _, x, x_stamp, _ = self._waiting.pop(key)
+            self.skipped_gaps += 1
+            self._publish(x, x_stamp, math.nan)
 
     def _on_state(self, msg: JointState) -> None:
         x = msgs.read_joint_state(msg)
@@ -77,9 +103,17 @@ class EstimatorNode(Node):
             prev_stamp, prev_x = self._previous
             gap = stamp - prev_stamp
             h = self.params["sample_period_s"]
-            u = self._commands.get(round(prev_stamp, 6))
-            if abs(gap - h) > 0.1 * h or u is None:
+            key = round(prev_stamp, 6)
+            u = self._commands.get(key)
+            if abs(gap - h) > 0.1 * h:
                 self.skipped_gaps += 1
+            elif u is None:
+                # Completed, and published, when the command comes.
+                self._waiting[key] = (prev_x, x, stamp, time.monotonic())
+                while len(self._waiting) > _KEEP_COMMANDS:
+                    self._waiting.popitem(last=False)
+                self._previous = (stamp, x)
+                return
             else:
                 y = self.estimator.update(prev_x, u, x)
                 measurement = math.nan if y is None else y

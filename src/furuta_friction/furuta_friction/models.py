@@ -25,7 +25,7 @@ FRICTION_MODELS: dict[str, tuple[str, ...]] = {
 }
 
 _TERMS = {
-    "coulomb": lambda v: (v > 0.0) - (v < 0.0),
+    "coulomb": lambda v: float(v > 0.0) - float(v < 0.0),
     "viscous": lambda v: v,
     "offset": lambda v: 1.0,
 }
