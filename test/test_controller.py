@@ -745,15 +745,22 @@ def test_fixed_friction_compensation():
     run = run_closed_loop(make_plant(True), c, 10.0)
     assert run.catch_time is not None
     modes = {SWING_UP: 0, BALANCE: 0}
+    near_rest = 0
     for x, out in zip(c.inputs, c.outputs):
         if out.mode == BALANCE:
-            assert out.u_comp == evaluate("coulomb_viscous_offset", (fc, fv, fo), x[3])
+            v = x[3]
+            if abs(v) < cfg.compensation.stick_speed:
+                # at rest: the friction opposing the motion the command asks for
+                near_rest += 1
+                intent = out.u_lqr + out.u_ff + out.u_int
+                v = math.copysign(1e-12, intent) if intent else 0.0
+            assert out.u_comp == evaluate("coulomb_viscous_offset", (fc, fv, fo), v)
             expected = out.u_lqr + out.u_ff + out.u_int + out.u_comp
             assert out.u == pytest.approx(max(-1.0, min(1.0, expected)), abs=1e-15)
         else:
             assert out.u_comp == 0.0
         modes[out.mode] += 1
-    assert modes[SWING_UP] > 50 and modes[BALANCE] > 500
+    assert modes[SWING_UP] > 50 and modes[BALANCE] > 500 and near_rest > 10
     assert any(o.u_comp > 0.02 for o in c.outputs) and any(o.u_comp < -0.02 for o in c.outputs)
 
 
