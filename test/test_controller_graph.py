@@ -26,10 +26,16 @@ def isolated_env(ros_domain, monkeypatch):
 
 
 def _run(tmp_path, scenario_doc, seed=0):
+    """Run the graph with a recorder; the signals come from the bag (every sample)."""
+    from furuta_bringup.analysis import signals_from_bag
+    from furuta_bringup.bagfile import read_bag
     from furuta_bringup.runner import RunOptions, run_graph
     from furuta_bringup.scenario import parse_scenario
     scenario = parse_scenario(scenario_doc)
-    return run_graph(RunOptions(scenario=scenario, run_dir=tmp_path / "run", seed=seed))
+    _, facts, values = run_graph(RunOptions(scenario=scenario, run_dir=tmp_path / "run",
+                                            seed=seed, bag_path=tmp_path / "bag"))
+    signals, bag_facts = signals_from_bag(read_bag(tmp_path / "bag"))
+    return signals, {**facts, **bag_facts}, values
 
 
 def test_caught_within_5_s_and_held_for_30_s(isolated_env, tmp_path):

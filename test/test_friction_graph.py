@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 
 from conftest import next_domain
+from furuta_bringup.analysis import signals_from_bag
+from furuta_bringup.bagfile import read_bag
 from furuta_bringup.runner import RunOptions, run_graph
 from furuta_bringup.scenario import load_scenario, parse_scenario
-from furuta_bringup.verb_run import summarise
+from furuta_bringup.summary import summarise
 from furuta_sim.effects import SEED_NOISE_SIGMA
 
 pytestmark = pytest.mark.graph
@@ -25,8 +27,11 @@ def _run(tmp_path_factory, scenario, seed, sets=()):
     os.environ["ROS_DOMAIN_ID"] = str(next_domain())
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     run_dir = tmp_path_factory.mktemp(f"{scenario.name}-{seed}")
-    signals, facts, values = run_graph(RunOptions(scenario=scenario, run_dir=run_dir,
-                                                  seed=seed, sets=list(sets)))
+    _, _, values = run_graph(RunOptions(scenario=scenario, run_dir=run_dir, seed=seed,
+                                        sets=list(sets), bag_path=run_dir / "bag"))
+    # Every sample, from the recorded bag (an in-process collector may lag on a loaded
+    # machine; the recorder is waited for).
+    signals, _ = signals_from_bag(read_bag(run_dir / "bag"))
     return summarise(signals, scenario, values["furuta_sim"])
 
 

@@ -23,7 +23,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'furuta = furuta_bringup.cli:main'
+            'furuta = furuta_bringup.cli:main',
+            'furuta_recorder = furuta_bringup.recorder_node:main'
         ],
     },
 )

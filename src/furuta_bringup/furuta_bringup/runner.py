@@ -33,14 +33,18 @@ from furuta_common.qos import CLOCK_QOS, LATCHED_QOS, RECORD_QOS
 from .output import CliError, progress
 from .paths import params_dir
 from .scenario import Scenario
+from .signals import RunSignals
+from .recorder_params import TOPIC_TYPES
 from .tables import TABLES
 
 PLANT_NODE = "furuta_sim"
 CONTROLLER_NODE = "furuta_controller"
 ESTIMATOR_NODE = "furuta_friction"
+RECORDER_NODE = "furuta_recorder"
 _NODE_MODULES = {PLANT_NODE: "furuta_sim.plant_node",
                  CONTROLLER_NODE: "furuta_control.controller_node",
                  ESTIMATOR_NODE: "furuta_friction.estimator_node"}
+_RECORDER_MODULE = "furuta_bringup.recorder_node"
 
 
 @dataclass
@@ -53,23 +57,8 @@ class RunOptions:
     sets: list[str] = field(default_factory=list)
     seed: int = 0
     lockstep: bool = True
-
-
-@dataclass
-class RunSignals:
-    """What the run's topics carried, as arrays (one row per sample)."""
-
-    t: np.ndarray            # sample stamps, s
-    theta: np.ndarray        # measured, rad
-    phi: np.ndarray          # measured, rad (absolute)
-    phi_dot: np.ndarray      # measured, rad/s
-    mode: np.ndarray
-    reference: np.ndarray    # rad, relative to the catch position
-    phi_offset: np.ndarray   # rad
-    u: np.ndarray
-    status: np.ndarray       # the controller status rows
-    true: np.ndarray         # (n, 4) the simulated plant's true state (NaN if none)
-    estimate: np.ndarray     # friction estimate rows (FRICTION_ESTIMATE_LAYOUT)
+    bag_path: Optional[Path] = None          # record the run here (None: no bag)
+    record_topics: Optional[list[str]] = None  # None: every recordable topic
 
 
 def parse_set(text: str) -> tuple[str, str, Any]:
@@ -128,6 +117,8 @@ def run_graph(options: RunOptions) -> tuple[RunSignals, dict, dict[str, dict[str
     client: Optional[GraphClient] = None
     wall_start = time.monotonic()
     try:
+        if options.bag_path is not None:
+            _start_recorder(group, options, values, params_file)
         for node, module in _NODE_MODULES.items():
             argv = [sys.executable, "-m", module, "--ros-args", "--params-file", str(params_file)]
             if options.lockstep and node != PLANT_NODE:
@@ -135,22 +126,45 @@ def run_graph(options: RunOptions) -> tuple[RunSignals, dict, dict[str, dict[str
             group.start(node, argv)
         client = GraphClient("furuta_run", use_sim_time=options.lockstep)
         collected = _Collector(client)
-        _wait_for_graph(client, group)
+        _wait_for_graph(client, group, recording=options.bag_path is not None
+                        and (options.record_topics is None
+                             or topics.JOINT_STATES in options.record_topics))
         progress(f"furuta run: graph up ({'lockstep' if options.lockstep else 'real time'}), "
                  f"playing {options.scenario.name} for {options.scenario.duration_s} s")
         _play(client, group, collected, options)
         wall = time.monotonic() - wall_start
+        if options.bag_path is not None:
+            _drain_recorder(client, group, collected)
     except GraphError as exc:
         raise CliError(f"{exc}{_logs(group)}") from None
     finally:
         if client is not None:
             client.close()
-        group.stop()
+        # The recorder last, with time to close and merge its bag.
+        group.stop(names=[n for n in _NODE_MODULES])
+        group.stop(grace_s=60.0)
     signals = collected.signals()
     facts = {"samples": int(signals.t.size), "wall_time_s": wall,
              "realtime_factor": options.scenario.duration_s / wall if wall > 0 else None,
              "params_file": str(params_file)}
     return signals, facts, values
+
+
+def _drain_recorder(client: GraphClient, group: ProcessGroup, collected: "_Collector") -> None:
+    """Wait until the recorder has written what the (held) graph published."""
+    progress("furuta run: waiting for the recorder to catch up")
+    last = [-1.0, time.monotonic()]
+
+    def drained() -> bool:
+        if group.failed():
+            raise GraphError("the recorder exited before the end")
+        if not collected.recorder:
+            return False
+        count = collected.recorder[-1].data[1]     # joint states: the rest may go on (watchdog)
+        if count != last[0]:
+            last[:] = [count, time.monotonic()]
+        return time.monotonic() - last[1] > 1.0
+    client.wait_for(drained, 600.0, "the recorder to write the run")
 
 
 def _logs(group: ProcessGroup) -> str:
@@ -168,6 +182,7 @@ class _Collector:
         self.status = client.collect(Float64MultiArray, topics.CONTROLLER_STATUS, RECORD_QOS)
         self.truth = client.collect(JointState, topics.SIM_TRUE_STATE, RECORD_QOS)
         self.estimates = client.collect(Float64MultiArray, topics.FRICTION_ESTIMATE, RECORD_QOS)
+        self.recorder = client.collect(Float64MultiArray, topics.RECORDER_STATUS, RECORD_QOS)
         self.clock_ns = -1
         client.node.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
 
@@ -207,16 +222,36 @@ class _Collector:
                           true=true.reshape(-1, 4), estimate=est.reshape(-1, est_width))
 
 
-def _wait_for_graph(client: GraphClient, group: ProcessGroup) -> None:
+def _start_recorder(group: ProcessGroup, options: RunOptions, values: dict,
+                    params_file: Path) -> None:
+    """The recorder first, so that it has subscribed before the first sample."""
+    from . import __version__
+    record = options.record_topics or list(TOPIC_TYPES)
+    meta = {"scenario": yaml.safe_dump(options.scenario.doc, sort_keys=False),
+            "params": params_file.read_text(), "seed": str(options.seed),
+            "clock": "lockstep" if options.lockstep else "realtime", "plant": "sim",
+            "furuta_version": __version__, "topics": ",".join(record)}
+    meta_file = options.run_dir / "bag_metadata.yaml"
+    meta_file.write_text(yaml.safe_dump(meta, sort_keys=False))
+    argv = [sys.executable, "-m", _RECORDER_MODULE, "--ros-args",
+            "-p", f"bag_path:={options.bag_path}", "-p", f"topics:={','.join(record)}",
+            "-p", f"metadata_file:={meta_file}"]
+    if options.lockstep:
+        argv += ["-p", "use_sim_time:=true"]
+    group.start(RECORDER_NODE, argv)
+
+
+def _wait_for_graph(client: GraphClient, group: ProcessGroup, recording: bool = False) -> None:
     def ready() -> bool:
         if group.failed():
             raise GraphError("a node exited at start")
         node = client.node
-        return (node.count_subscribers(topics.JOINT_STATES) >= 3
+        return (node.count_subscribers(topics.JOINT_STATES) >= 3 + int(recording)
                 and node.count_publishers(topics.COMMAND) >= 1
                 and node.count_subscribers(topics.COMMAND) >= 2
                 and node.count_subscribers(topics.FRICTION_ESTIMATE) >= 1)
-    client.wait_for_nodes(list(_NODE_MODULES), timeout_s=60.0)
+    client.wait_for_nodes(list(_NODE_MODULES) + ([RECORDER_NODE] if recording else []),
+                          timeout_s=60.0)
     client.wait_for(ready, 60.0, "the nodes' topics to connect")
 
 

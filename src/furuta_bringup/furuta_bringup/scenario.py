@@ -56,6 +56,7 @@ class Scenario:
     events: tuple[Event, ...] = ()
     path: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    doc: dict[str, Any] = field(default_factory=dict)   # as parsed, for the bag
 
     def event_times(self) -> list[float]:
         """Distinct event times, sorted, s."""
@@ -119,4 +120,4 @@ def parse_scenario(doc: Any, source: str = "<scenario>") -> Scenario:
                     description=str(doc.get("description", "")),
                     params=tuple(str(p) for p in doc.get("params", [])),
                     phases=phases, events=events, path=source,
-                    extra={k: v for k, v in doc.items() if k not in known})
+                    extra={k: v for k, v in doc.items() if k not in known}, doc=dict(doc))

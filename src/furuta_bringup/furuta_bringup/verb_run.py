@@ -5,22 +5,13 @@ import argparse
 import time
 from pathlib import Path
 
-from typing import Optional
 
-import numpy as np
-
-from furuta_common import topics
-from furuta_friction.models import FRICTION_MODELS
-from furuta_sim.plant_params import effects_from_values
-
-from .metrics import (catch_time, friction_curve, phase_metrics, settle_time, step_metrics,
-                      value_at)
 from .output import emit
-from .runner import RunOptions, RunSignals, run_graph
+from .runner import RunOptions, run_graph
 from .scenario import ScenarioError, load_scenario
 from .output import CliError
-
-FRICTION_MODELS_LIST = list(FRICTION_MODELS)
+from .analysis import analyze_bag
+from .bagfile import BagError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -30,7 +21,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--params", action="append", default=[], metavar="FILE",
                         help="parameter YAML for any node (repeatable, later wins)")
     parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE")
-    parser.add_argument("--bag", metavar="DIR", help="where the run's folder goes")
+    parser.add_argument("--bag", metavar="DIR", help="the bag to record (must not exist); "
+                        "the nodes' logs and parameters go to DIR.run/")
+    parser.add_argument("--topics", metavar="T1,T2", help="topics to record "
+                        "(default: every topic of the graph)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed of the plant")
     clock = parser.add_mutually_exclusive_group()
     clock.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
@@ -46,83 +40,32 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
         raise CliError(str(exc)) from None
-    run_dir = Path(args.bag) if args.bag else Path("runs") / (
+    bag = Path(args.bag) if args.bag else Path("runs") / (
         time.strftime("%Y%m%d-%H%M%S") + f"-{scenario.name}")
+    if bag.exists():
+        raise CliError(f"{bag} exists already; a bag is never overwritten")
+    run_dir = bag.parent / (bag.name + ".run")
+    record = [t for t in args.topics.split(",") if t] if args.topics else None
+    if record is not None:
+        from .recorder_params import TOPIC_TYPES
+        unknown = [t for t in record if t not in TOPIC_TYPES]
+        if unknown:
+            raise CliError(f"cannot record {', '.join(unknown)} "
+                           f"(known: {', '.join(TOPIC_TYPES)})")
     options = RunOptions(scenario=scenario, run_dir=run_dir, param_files=args.params,
-                         sets=args.set, seed=args.seed, lockstep=args.lockstep)
+                         sets=args.set, seed=args.seed, lockstep=args.lockstep,
+                         bag_path=bag, record_topics=record)
     signals, facts, values = run_graph(options)
-    result = {"bag": None, "run_dir": str(run_dir), "scenario": scenario.name,
-              "seed": args.seed, "clock": "lockstep" if args.lockstep else "realtime",
-              **facts, **summarise(signals, scenario, values.get("furuta_sim"))}
+    try:
+        analysed = analyze_bag(bag)
+    except BagError as exc:
+        raise CliError(f"the run's bag: {exc}") from None
+    result = {"bag": str(bag), "run_dir": str(run_dir), "seed": args.seed,
+              "clock": "lockstep" if args.lockstep else "realtime",
+              "wall_time_s": facts["wall_time_s"], "realtime_factor": facts["realtime_factor"],
+              **analysed}
     emit(result, args.json, _human)
     return 0
-
-
-def summarise(signals: RunSignals, scenario, plant_values: Optional[dict] = None) -> dict:
-    """catch_time_s, phases, friction estimate, and the step or sweep figures.
-
-    ``plant_values`` (the simulated plant's parameters) adds the figures
-    against the truth: the true arm motion in each phase, the estimate's
-    error, the friction curve's error.
-    """
-    phi_rel = signals.phi - signals.phi_offset
-    truth = effects_from_values(plant_values).arm_friction if plant_values else None
-    phases = []
-    for p in scenario.phases:
-        row = phase_metrics(p.name, signals.t, phi_rel, signals.theta, signals.reference,
-                            p.start_s, p.end_s)
-        if plant_values is not None and np.isfinite(signals.true).all():
-            true = phase_metrics(p.name, signals.t, signals.true[:, 2] - signals.phi_offset,
-                                 signals.true[:, 0], signals.reference, p.start_s, p.end_s)
-            row.update({f"{k}_true": true[k] for k in ("phi_rms", "phi_p2p", "phi_mean_error",
-                                                       "theta_rms")})
-        phases.append(row)
-    result = {"catch_time_s": catch_time(signals.t, signals.mode), "phases": phases}
-    step = scenario.extra.get("step")
-    if step:
-        result["step"] = step_metrics(signals.t, phi_rel, float(step["at_s"]),
-                                      float(step["from"]), float(step["to"]))
-    if signals.estimate.shape[0]:
-        result["friction_estimate"] = _estimate_summary(signals, scenario, truth)
-    curve = friction_curve(signals.t, signals.mode, signals.reference, signals.phi_dot,
-                           signals.u)
-    if curve:
-        if truth is not None:
-            for point in curve:
-                point["friction_true"] = truth.at(point["velocity"])
-                point["relative_error"] = point["friction"] / point["friction_true"] - 1.0
-        result["friction_curve"] = curve
-    return result
-
-
-def _estimate_summary(signals: RunSignals, scenario, truth) -> dict:
-    layout = topics.FRICTION_ESTIMATE_LAYOUT
-    est = signals.estimate
-    col = {name: est[:, i] for i, name in enumerate(layout)}
-    model = FRICTION_MODELS_LIST[int(col["model"][-1])]
-    final = {n: float(col[n][-1]) for n in ("coulomb", "viscous", "offset")
-             if np.isfinite(col[n][-1])}
-    summary = {"model": model, "final": final, "updates": int(col["updates"][-1])}
-    start = scenario.extra.get("excitation_s")
-    if truth is not None:
-        summary["true"] = {"coulomb": truth.coulomb, "viscous": truth.viscous,
-                           "offset": truth.offset}
-    if start is not None:
-        start = float(start)
-        t = col["stamp_s"]
-        target = truth.coulomb if truth is not None else final.get("coulomb", 0.0)
-        summary["excitation_s"] = start
-        summary["coulomb_at_6_s"] = value_at(t, col["coulomb"], start + 6.0)
-        summary["coulomb_at_15_s"] = value_at(t, col["coulomb"], start + 15.0)
-        summary["coulomb_within_10pct_s"] = settle_time(t, col["coulomb"], target, 0.10, start)
-        summary["coulomb_within_5pct_s"] = settle_time(t, col["coulomb"], target, 0.05, start)
-        before = t < start
-        if before.any():
-            summary["no_excitation"] = {
-                "coulomb_min": float(np.nanmin(col["coulomb"][before])),
-                "coulomb_max": float(np.nanmax(col["coulomb"][before])),
-                "var_coulomb_max": float(np.nanmax(col["var_coulomb"][before]))}
-    return summary
 
 
 def _human(r: dict) -> str:

@@ -117,11 +117,16 @@ class ProcessGroup:
         """Processes that have already exited."""
         return [p for p in self.processes if not p.running]
 
-    def stop(self, *, grace_s: float = 5.0) -> dict[str, int]:
-        """Stop every process: SIGINT, then SIGTERM, then SIGKILL; return exit codes."""
+    def stop(self, *, grace_s: float = 5.0,
+             names: Optional[Sequence[str]] = None) -> dict[str, int]:
+        """Stop the processes (all, or those ``names``): SIGINT, SIGTERM, SIGKILL.
+
+        Returns the exit codes of every process stopped so far.
+        """
+        chosen = [p for p in self.processes if names is None or p.name in names]
         for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0),
                             (signal.SIGKILL, 2.0)):
-            alive = [p for p in self.processes if p.running]
+            alive = [p for p in chosen if p.running]
             if not alive:
                 break
             for proc in alive:
@@ -132,6 +137,6 @@ class ProcessGroup:
                     proc.popen.wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
-        for proc in self.processes:
+        for proc in chosen:
             proc.signal_group(signal.SIGKILL)  # anything the node itself started
-        return {p.name: p.popen.returncode for p in self.processes}
+        return {p.name: p.popen.returncode for p in self.processes if not p.running}

@@ -45,3 +45,7 @@ FRICTION_ESTIMATE = "/furuta/friction/estimate"
 FRICTION_ESTIMATE_LAYOUT = ("model", "coulomb", "viscous", "offset", "var_coulomb",
                             "var_viscous", "var_offset", "friction_now", "velocity",
                             "updates", "measurement", "stamp_s")
+
+#: std_msgs/Float64MultiArray: the recorder's progress, RECORDER_STATUS_LAYOUT.
+RECORDER_STATUS = "/furuta/recorder/status"
+RECORDER_STATUS_LAYOUT = ("messages", "joint_states")

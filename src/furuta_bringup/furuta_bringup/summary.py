@@ -1,0 +1,83 @@
+"""Summaries of a run's signals: catch, phases, estimate, step, sweep (no rclpy)."""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from furuta_common import topics
+from furuta_friction.models import FRICTION_MODELS
+from furuta_sim.plant_params import effects_from_values
+
+from .metrics import (catch_time, friction_curve, phase_metrics, settle_time, step_metrics,
+                      value_at)
+from .signals import RunSignals
+
+FRICTION_MODELS_LIST = list(FRICTION_MODELS)
+
+
+def summarise(signals: RunSignals, scenario, plant_values: Optional[dict] = None) -> dict:
+    """catch_time_s, phases, friction estimate, and the step or sweep figures.
+
+    ``plant_values`` (the simulated plant's parameters) adds the figures
+    against the truth: the true arm motion in each phase, the estimate's
+    error, the friction curve's error.
+    """
+    phi_rel = signals.phi - signals.phi_offset
+    truth = effects_from_values(plant_values).arm_friction if plant_values else None
+    phases = []
+    for p in scenario.phases:
+        row = phase_metrics(p.name, signals.t, phi_rel, signals.theta, signals.reference,
+                            p.start_s, p.end_s)
+        if plant_values is not None and np.isfinite(signals.true).all():
+            true = phase_metrics(p.name, signals.t, signals.true[:, 2] - signals.phi_offset,
+                                 signals.true[:, 0], signals.reference, p.start_s, p.end_s)
+            row.update({f"{k}_true": true[k] for k in ("phi_rms", "phi_p2p", "phi_mean_error",
+                                                       "theta_rms")})
+        phases.append(row)
+    result = {"catch_time_s": catch_time(signals.t, signals.mode), "phases": phases}
+    step = scenario.extra.get("step")
+    if step:
+        result["step"] = step_metrics(signals.t, phi_rel, float(step["at_s"]),
+                                      float(step["from"]), float(step["to"]))
+    if signals.estimate.shape[0]:
+        result["friction_estimate"] = _estimate_summary(signals, scenario, truth)
+    curve = friction_curve(signals.t, signals.mode, signals.reference, signals.phi_dot,
+                           signals.u)
+    if curve:
+        if truth is not None:
+            for point in curve:
+                point["friction_true"] = truth.at(point["velocity"])
+                point["relative_error"] = point["friction"] / point["friction_true"] - 1.0
+        result["friction_curve"] = curve
+    return result
+
+
+def _estimate_summary(signals: RunSignals, scenario, truth) -> dict:
+    layout = topics.FRICTION_ESTIMATE_LAYOUT
+    est = signals.estimate
+    col = {name: est[:, i] for i, name in enumerate(layout)}
+    model = FRICTION_MODELS_LIST[int(col["model"][-1])]
+    final = {n: float(col[n][-1]) for n in ("coulomb", "viscous", "offset")
+             if np.isfinite(col[n][-1])}
+    summary = {"model": model, "final": final, "updates": int(col["updates"][-1])}
+    start = scenario.extra.get("excitation_s")
+    if truth is not None:
+        summary["true"] = {"coulomb": truth.coulomb, "viscous": truth.viscous,
+                           "offset": truth.offset}
+    if start is not None:
+        start = float(start)
+        t = col["stamp_s"]
+        target = truth.coulomb if truth is not None else final.get("coulomb", 0.0)
+        summary["excitation_s"] = start
+        summary["coulomb_at_6_s"] = value_at(t, col["coulomb"], start + 6.0)
+        summary["coulomb_at_15_s"] = value_at(t, col["coulomb"], start + 15.0)
+        summary["coulomb_within_10pct_s"] = settle_time(t, col["coulomb"], target, 0.10, start)
+        summary["coulomb_within_5pct_s"] = settle_time(t, col["coulomb"], target, 0.05, start)
+        before = t < start
+        if before.any():
+            summary["no_excitation"] = {
+                "coulomb_min": float(np.nanmin(col["coulomb"][before])),
+                "coulomb_max": float(np.nanmax(col["coulomb"][before])),
+                "var_coulomb_max": float(np.nanmax(col["var_coulomb"][before]))}
+    return summary
