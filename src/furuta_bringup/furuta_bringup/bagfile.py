@@ -249,3 +249,41 @@ def _custom_data(path: Path) -> dict[str, str]:
     except Exception:
         return {}
     return dict(info.get("custom_data") or {})
+
+
+def read_raw(path: Path | str, topics: Optional[Iterable[str]] = None
+             ) -> tuple[list[tuple[str, str, int, bytes]], dict[str, str]]:
+    """(topic, type, receive time ns, CDR bytes) in time order, and the topic types."""
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
+    wanted = set(topics) if topics is not None else None
+    try:
+        with Reader(path) as reader:
+            conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            rows = [(c.topic, c.msgtype, t, bytes(d)) for c, t, d in reader.messages(connections=conns)]
+            types = {c.topic: c.msgtype for c in conns}
+    except Exception as exc:
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise BagError(f"{path}: unreadable bag ({type(exc).__name__}: {reason})") from None
+    return rows, types
+
+
+def bag_info(path: Path | str) -> dict:
+    """Topics with types and counts, duration, start, files and custom data keys."""
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"{path}: no such bag")
+    try:
+        with Reader(path) as reader:
+            topics = {c.topic: {"type": c.msgtype, "count": c.msgcount} for c in reader.connections}
+            info = {"path": str(path), "duration_s": reader.duration * 1e-9,
+                    "start_time_s": reader.start_time * 1e-9,
+                    "message_count": reader.message_count, "topics": topics}
+    except Exception as exc:
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        raise BagError(f"{path}: unreadable bag ({type(exc).__name__}: {reason})") from None
+    info["files"] = sorted(p.name for p in path.glob("*.mcap")) + sorted(
+        p.name for p in path.glob("*.db3"))
+    info["custom_data"] = sorted(_custom_data(path))
+    return info

@@ -115,3 +115,31 @@ def friction_curve(t: np.ndarray, mode: np.ndarray, target: np.ndarray, velocity
                            "samples": int(j - start)})
         k = j
     return points
+
+
+def limit_cycle(t: np.ndarray, phi: np.ndarray) -> dict:
+    """Frequency (Hz) and amplitude (rad) of the strongest oscillation of ``phi``.
+
+    From the spectrum of the detrended, Hann-windowed signal (above 0.05 Hz):
+    the peak's frequency, refined by parabolic interpolation, and its
+    amplitude corrected for the window's coherent gain.
+    """
+    if t.size < 32:
+        return {"limit_cycle_hz": None, "limit_cycle_amplitude": None}
+    h = float(np.median(np.diff(t)))
+    y = phi - np.polyval(np.polyfit(t - t[0], phi, 1), t - t[0])
+    window = np.hanning(y.size)
+    spectrum = np.abs(np.fft.rfft(y * window))
+    freqs = np.fft.rfftfreq(y.size, h)
+    valid = freqs > 0.05
+    if not valid.any():
+        return {"limit_cycle_hz": None, "limit_cycle_amplitude": None}
+    k = int(np.flatnonzero(valid)[np.argmax(spectrum[valid])])
+    shift = 0.0
+    if 0 < k < spectrum.size - 1:
+        a, b, c = spectrum[k - 1], spectrum[k], spectrum[k + 1]
+        denom = a - 2 * b + c
+        shift = 0.5 * (a - c) / denom if denom else 0.0
+    amplitude = 2.0 * spectrum[k] / window.sum()
+    return {"limit_cycle_hz": float((k + shift) / (y.size * h)),
+            "limit_cycle_amplitude": float(amplitude)}

@@ -17,7 +17,7 @@ from rclpy.node import Node
 
 from furuta_common.node_main import run_node
 from furuta_common.params import ParamError
-from furuta_common.msgs import float_array
+from furuta_common.msgs import float_array, message_class
 from furuta_common.qos import RECORD_QOS, STATUS_QOS
 from furuta_common.topics import JOINT_STATES, RECORDER_STATUS, RECORDER_STATUS_LAYOUT
 from std_msgs.msg import Float64MultiArray
@@ -43,7 +43,7 @@ class RecorderNode(Node):
                                              values["segment_s"])
         except BagError as exc:
             raise ParamError(str(exc)) from None
-        self._msg_types = {t: _message_class(TOPIC_TYPES[t]) for t in names}
+        self._msg_types = {t: message_class(TOPIC_TYPES[t]) for t in names}
         for topic in names:
             self.create_subscription(self._msg_types[topic], topic,
                                      lambda data, topic=topic: self._on_message(topic, data),
@@ -84,12 +84,6 @@ def _custom_data(path: str) -> dict[str, str]:
     if not isinstance(doc, dict):
         raise ParamError(f"metadata_file {path}: not a mapping")
     return {str(k): v if isinstance(v, str) else yaml.safe_dump(v) for k, v in doc.items()}
-
-
-def _message_class(msgtype: str):
-    package, _, name = msgtype.split("/")
-    module = __import__(f"{package}.msg", fromlist=[name])
-    return getattr(module, name)
 
 
 def main(args: Optional[list[str]] = None) -> int:

@@ -9,8 +9,8 @@ from furuta_common import topics
 from furuta_friction.models import FRICTION_MODELS
 from furuta_sim.plant_params import effects_from_values
 
-from .metrics import (catch_time, friction_curve, phase_metrics, settle_time, step_metrics,
-                      value_at)
+from .metrics import (catch_time, friction_curve, limit_cycle, phase_metrics, settle_time,
+                      step_metrics, value_at)
 from .signals import RunSignals
 
 FRICTION_MODELS_LIST = list(FRICTION_MODELS)
@@ -29,6 +29,8 @@ def summarise(signals: RunSignals, scenario, plant_values: Optional[dict] = None
     for p in scenario.phases:
         row = phase_metrics(p.name, signals.t, phi_rel, signals.theta, signals.reference,
                             p.start_s, p.end_s)
+        window = (signals.t >= p.start_s) & (signals.t < p.end_s)
+        row.update(limit_cycle(signals.t[window], phi_rel[window]))
         if plant_values is not None and np.isfinite(signals.true).all():
             true = phase_metrics(p.name, signals.t, signals.true[:, 2] - signals.phi_offset,
                                  signals.true[:, 0], signals.reference, p.start_s, p.end_s)

@@ -11,6 +11,7 @@ from .runner import RunOptions, run_graph
 from .scenario import ScenarioError, load_scenario
 from .output import CliError
 from .analysis import analyze_bag
+from .verb_analyze import human
 from .bagfile import BagError
 
 
@@ -69,31 +70,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _human(r: dict) -> str:
-    ct = r["catch_time_s"]
-    lines = [f"run {r['scenario']} ({r['clock']}, seed {r['seed']}): {r['samples']} samples "
-             f"in {r['wall_time_s']:.1f} s wall ({r['realtime_factor']:.1f}x real time)",
-             f"caught at {ct:.2f} s" if ct is not None else "never caught",
-             f"{'phase':<24}{'phi_rms':>10}{'phi_p2p':>10}{'phi_mean_err':>14}{'theta_rms':>11}"]
-    for p in r["phases"]:
-        if p["phi_rms"] is None:
-            lines.append(f"{p['name']:<24}  (no samples)")
-            continue
-        lines.append(f"{p['name']:<24}{p['phi_rms']:>10.5f}{p['phi_p2p']:>10.5f}"
-                     f"{p['phi_mean_error']:>14.5f}{p['theta_rms']:>11.5f}")
-    fe = r.get("friction_estimate")
-    if fe:
-        lines.append(f"friction estimate ({fe['model']}, {fe['updates']} updates): "
-                     + ", ".join(f"{k} {v:.4f}" for k, v in fe["final"].items())
-                     + (("  (plant: " + ", ".join(f"{k} {v:.4f}" for k, v in fe["true"].items())
-                         + ")") if "true" in fe else ""))
-    for point in r.get("friction_curve", []):
-        lines.append(f"  v {point['velocity']:+6.2f} rad/s: friction {point['friction']:+.4f} u"
-                     + (f" (plant {point['friction_true']:+.4f}, "
-                        f"{100 * point['relative_error']:+.1f} %)" if "friction_true" in point
-                        else ""))
-    if "step" in r:
-        s = r["step"]
-        lines.append(f"step: rise {s['rise_time_s']} s, overshoot {s['overshoot_pct']} %, "
-                     f"settling {s['settling_time_s']} s")
-    lines.append(f"files: {r['run_dir']}")
-    return "\n".join(lines)
+    head = (f"run {r['scenario']} ({r['clock']}, seed {r['seed']}) in {r['wall_time_s']:.1f} s "
+            f"wall ({r['realtime_factor']:.1f}x real time); bag {r['bag']}")
+    return head + "\n" + human(r) + f"\nnode logs and parameters: {r['run_dir']}"

@@ -81,3 +81,10 @@ def float_array(values: Sequence[float], labels: Sequence[str] = ()) -> Float64M
                                               stride=len(values))]
     msg.data = [float(v) for v in values]
     return msg
+
+
+def message_class(msgtype: str) -> type:
+    """The Python class of a ROS message type name (``sensor_msgs/msg/JointState``)."""
+    package, _, name = msgtype.split("/")
+    module = __import__(f"{package}.msg", fromlist=[name])
+    return getattr(module, name)

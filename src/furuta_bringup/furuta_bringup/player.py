@@ -1,0 +1,28 @@
+"""Publishing recorded messages on the graph with their original timing."""
+from __future__ import annotations
+
+import time
+
+from furuta_common.graph import GraphClient
+from furuta_common.msgs import message_class
+from furuta_common.qos import RECORD_QOS
+
+
+def play(rows: list[tuple[str, str, int, bytes]], types: dict[str, str], *,
+         rate: float = 1.0) -> dict[str, int]:
+    """Publish ``rows`` (topic, type, time ns, CDR) at their recorded spacing / ``rate``."""
+    counts = {t: 0 for t in types}
+    with GraphClient("furuta_bag_player") as client:
+        pubs = {t: client.publisher(message_class(m), t, RECORD_QOS) for t, m in types.items()}
+        client.spin_for(1.0)     # let subscribers match before the first message
+        start_wall = time.monotonic()
+        start_bag = rows[0][2]
+        for topic, _, stamp, data in rows:
+            due = start_wall + (stamp - start_bag) * 1e-9 / rate
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            pubs[topic].publish(data)
+            counts[topic] += 1
+        client.spin_for(0.5)
+    return counts

@@ -1,0 +1,89 @@
+"""``furuta bag info|play|export``: look into, replay and export a recorded run."""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .bagfile import BagError, bag_info, read_bag, read_raw
+from .output import CliError, emit, progress
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("bag", help="info, play or export a bag")
+    verbs = parser.add_subparsers(dest="bag_verb", required=True, metavar="info|play|export")
+    info = verbs.add_parser("info", help="topics, counts and duration")
+    info.add_argument("bag", metavar="BAG")
+    info.set_defaults(run=run_info)
+    play = verbs.add_parser("play", help="publish the recorded messages with their timing")
+    play.add_argument("bag", metavar="BAG")
+    play.add_argument("--rate", type=float, default=1.0, help="speed factor (2: twice as fast)")
+    play.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
+    play.set_defaults(run=run_play)
+    export = verbs.add_parser("export", help="write the signals to a MATLAB .mat file")
+    export.add_argument("bag", metavar="BAG")
+    export.add_argument("--mat", required=True, metavar="FILE")
+    export.set_defaults(run=run_export)
+
+
+def run_info(args: argparse.Namespace) -> int:
+    try:
+        info = bag_info(args.bag)
+    except BagError as exc:
+        raise CliError(str(exc)) from None
+
+    def human(r: dict) -> str:
+        lines = [f"{r['path']}: {r['message_count']} messages over {r['duration_s']:.2f} s "
+                 f"in {len(r['files'])} file(s)"]
+        for topic, t in sorted(r["topics"].items()):
+            lines.append(f"  {topic:<32} {t['count']:>7}  {t['type']}")
+        if r["custom_data"]:
+            lines.append("  recorded with: " + ", ".join(r["custom_data"]))
+        return "\n".join(lines)
+    emit(info, args.json, human)
+    return 0
+
+
+def run_play(args: argparse.Namespace) -> int:
+    if not args.rate > 0:
+        raise CliError(f"--rate {args.rate} must be positive")
+    try:
+        rows, types = read_raw(args.bag, args.topics)
+    except BagError as exc:
+        raise CliError(str(exc)) from None
+    if not rows:
+        raise CliError(f"{args.bag}: nothing to play on {args.topics or 'any topic'}")
+    from .player import play
+    published = play(rows, types, rate=args.rate)
+    emit({"bag": args.bag, "published": published, "rate": args.rate}, args.json,
+         lambda r: f"played {sum(r['published'].values())} messages from {r['bag']} "
+                   f"at {r['rate']}x: " + ", ".join(f"{t} {n}" for t, n in r["published"].items()))
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    from scipy.io import savemat
+
+    from .analysis import signals_from_bag
+    try:
+        bag = read_bag(args.bag)
+        signals, facts = signals_from_bag(bag)
+    except BagError as exc:
+        raise CliError(str(exc)) from None
+    data = {"t": signals.t, "theta": signals.theta, "phi": signals.phi,
+            "phi_dot": signals.phi_dot, "u": signals.u, "mode": signals.mode,
+            "reference": signals.reference, "phi_offset": signals.phi_offset}
+    if np.isfinite(signals.true).any():
+        data["true_state"] = signals.true
+    if signals.status.shape[1]:
+        data["controller_status"] = signals.status
+    if signals.estimate.shape[0]:
+        data["friction_estimate"] = signals.estimate
+    out = Path(args.mat)
+    savemat(out, data, do_compression=True)
+    progress(f"furuta bag export: {len(data)} signals, {signals.t.size} samples")
+    emit({"mat": str(out), "signals": sorted(data), "samples": int(signals.t.size)}, args.json,
+         lambda r: f"wrote {r['mat']}: {', '.join(r['signals'])} ({r['samples']} samples)")
+    return 0
