@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import shutil
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional
@@ -216,28 +217,33 @@ class BagContents:
             raise BagError(f"{self.path}: no messages on {', '.join(missing)}")
 
 
-def read_bag(path: Path | str, topics: Optional[Iterable[str]] = None) -> BagContents:
-    """Read a rosbag2 bag (MCAP or sqlite3) with rosbags; :class:`BagError` if unusable."""
-    path = Path(path)
+@contextmanager
+def _open_reader(path: Path):
+    """A rosbags Reader on ``path``; every failure becomes a one-line :class:`BagError`."""
     if not path.exists():
         raise BagError(f"{path}: no such bag")
-    wanted = set(topics) if topics is not None else None
-    messages: dict[str, list[tuple[int, Any]]] = {}
     try:
         with Reader(path) as reader:
-            conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-            types = {c.topic: c.msgtype for c in conns}
-            custom = dict(getattr(reader, "custom_data", None) or {})
-            if not custom:
-                custom = _custom_data(path)
-            for conn, timestamp, data in reader.messages(connections=conns):
-                msg = TYPESTORE.deserialize_cdr(data, conn.msgtype)
-                messages.setdefault(conn.topic, []).append((timestamp, msg))
+            yield reader
     except BagError:
         raise
     except Exception as exc:  # rosbags raises several kinds for a damaged bag
         reason = " ".join(str(exc).split()) or type(exc).__name__
         raise BagError(f"{path}: unreadable bag ({type(exc).__name__}: {reason})") from None
+
+
+def read_bag(path: Path | str, topics: Optional[Iterable[str]] = None) -> BagContents:
+    """Read a rosbag2 bag (MCAP or sqlite3) with rosbags; :class:`BagError` if unusable."""
+    path = Path(path)
+    wanted = set(topics) if topics is not None else None
+    messages: dict[str, list[tuple[int, Any]]] = {}
+    with _open_reader(path) as reader:
+        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        types = {c.topic: c.msgtype for c in conns}
+        custom = _custom_data(path)
+        for conn, timestamp, data in reader.messages(connections=conns):
+            msg = TYPESTORE.deserialize_cdr(data, conn.msgtype)
+            messages.setdefault(conn.topic, []).append((timestamp, msg))
     counts = {t: len(v) for t, v in messages.items()}
     return BagContents(path=path, messages=messages, types=types, custom_data=custom,
                        counts=counts)
@@ -255,34 +261,23 @@ def read_raw(path: Path | str, topics: Optional[Iterable[str]] = None
              ) -> tuple[list[tuple[str, str, int, bytes]], dict[str, str]]:
     """(topic, type, receive time ns, CDR bytes) in time order, and the topic types."""
     path = Path(path)
-    if not path.exists():
-        raise BagError(f"{path}: no such bag")
     wanted = set(topics) if topics is not None else None
-    try:
-        with Reader(path) as reader:
-            conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-            rows = [(c.topic, c.msgtype, t, bytes(d)) for c, t, d in reader.messages(connections=conns)]
-            types = {c.topic: c.msgtype for c in conns}
-    except Exception as exc:
-        reason = " ".join(str(exc).split()) or type(exc).__name__
-        raise BagError(f"{path}: unreadable bag ({type(exc).__name__}: {reason})") from None
+    with _open_reader(path) as reader:
+        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        rows = [(c.topic, c.msgtype, t, bytes(d))
+                for c, t, d in reader.messages(connections=conns)]
+        types = {c.topic: c.msgtype for c in conns}
     return rows, types
 
 
 def bag_info(path: Path | str) -> dict:
     """Topics with types and counts, duration, start, files and custom data keys."""
     path = Path(path)
-    if not path.exists():
-        raise BagError(f"{path}: no such bag")
-    try:
-        with Reader(path) as reader:
-            topics = {c.topic: {"type": c.msgtype, "count": c.msgcount} for c in reader.connections}
-            info = {"path": str(path), "duration_s": reader.duration * 1e-9,
-                    "start_time_s": reader.start_time * 1e-9,
-                    "message_count": reader.message_count, "topics": topics}
-    except Exception as exc:
-        reason = " ".join(str(exc).split()) or type(exc).__name__
-        raise BagError(f"{path}: unreadable bag ({type(exc).__name__}: {reason})") from None
+    with _open_reader(path) as reader:
+        topics = {c.topic: {"type": c.msgtype, "count": c.msgcount} for c in reader.connections}
+        info = {"path": str(path), "duration_s": reader.duration * 1e-9,
+                "start_time_s": reader.start_time * 1e-9,
+                "message_count": reader.message_count, "topics": topics}
     info["files"] = sorted(p.name for p in path.glob("*.mcap")) + sorted(
         p.name for p in path.glob("*.db3"))
     info["custom_data"] = sorted(_custom_data(path))
