@@ -108,7 +108,7 @@ def test_nan_state_and_silent_sensor_give_zero_command(graph):
         client.spin_for(0.005)
     client.wait_for(lambda: any(len(c.data) == 2 and c.data[1] == 0.04 for c in commands),
                     10.0, "answers")
-    answered = [c for c in commands if len(c.data) == 2]
+    answered = [c for c in commands if not math.isnan(c.data[1])]
     assert abs(answered[-1].data[0]) > 0.1
     states.publish(msgs.joint_state(50_000_000, (math.nan, 0.5, 0.1, 0.0)))
     client.wait_for(lambda: any(len(c.data) == 2 and c.data[1] == 0.05 for c in commands),
@@ -119,7 +119,8 @@ def test_nan_state_and_silent_sensor_give_zero_command(graph):
     n = len(commands)
     client.spin_for(1.0)
     silent = commands[n:]
-    assert len(silent) >= 10 and all(c.data[0] == 0.0 and len(c.data) == 1 for c in silent)
+    # zero, and stamped NaN: it answers no sample, so a lockstep plant does not step on it
+    assert len(silent) >= 10 and all(c.data[0] == 0.0 and math.isnan(c.data[1]) for c in silent)
     assert status[-1].data[LAYOUT.index("mode")] == 2
 
 

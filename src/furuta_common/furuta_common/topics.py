@@ -4,7 +4,8 @@
 #: (theta 0 upright, wrapped to (-pi, pi]), velocity [phi_dot, theta_dot].
 JOINT_STATES = "/furuta/joint_states"
 #: std_msgs/Float64MultiArray: data[0] = u (seed units, compensation
-#: included); data[1] = header stamp (s) of the state sample it answers.
+#: included); data[1] = header stamp (s) of the state sample it answers, NaN
+#: for a command that answers no sample (the controller's watchdog zero).
 COMMAND = "/furuta/command"
 #: std_msgs/Float64 (sim seconds): a lockstep plant does not publish a sample
 #: at or after this time until the value is raised (scenario timing).

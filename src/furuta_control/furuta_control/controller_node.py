@@ -125,16 +125,13 @@ class ControllerNode(Node):
         if not self._silent:
             self.get_logger().error(f"no state for {timeout:.3f} s: u = 0")
             self._silent = True
-        # No stamp: this answers no particular sample.
         self._publish(ControlOutput(0.0, FAULT, integral=self.controller.integral,
                                     phi_offset=self.controller.phi_offset), None)
 
     def _publish(self, out: ControlOutput, stamp: Optional[float]) -> None:
         u = out.u if math.isfinite(out.u) else 0.0
-        if stamp is None:
-            self._cmd_pub.publish(msgs.float_array([u]))
-        else:
-            self._cmd_pub.publish(msgs.command(u, stamp))
+        # A NaN stamp: this answers no sample (a lockstep plant holds it, no step).
+        self._cmd_pub.publish(msgs.command(u, math.nan if stamp is None else stamp))
         c = self.controller.config
         self._status_pub.publish(msgs.float_array(
             (out.mode, u, out.u_lqr, out.u_ff, out.u_int, out.u_comp, out.u_swing,

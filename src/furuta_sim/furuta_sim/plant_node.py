@@ -16,7 +16,8 @@ Clocks
 ``lockstep``
     Simulated time, published on ``/clock``. After publishing sample k the
     node waits for the command answering it (``data[1]`` equal to the
-    sample's stamp; a command without ``data[1]`` counts as the answer),
+    sample's stamp; a command without ``data[1]`` counts as the answer, one
+    with a NaN ``data[1]`` answers no sample and is only held),
     then integrates one period and publishes sample k + 1. If no answer comes
     within ``lockstep_timeout_s`` (wall time) it advances with the last
     command held and counts a timeout. It starts when the first command
@@ -118,6 +119,9 @@ class SimPlantNode(Node):
             self._refuse(f"non-finite command {u}")
             u = 0.0
         if self.lockstep:
+            if stamp is not None and not math.isfinite(stamp):
+                self._command = u   # answers no sample (a watchdog's zero): held, no step
+                return
             if stamp is not None and abs(stamp - self._t_ns * 1e-9) > _STAMP_TOLERANCE_S:
                 return  # answers an older sample (a re-published one): ignore
             self._command = u
