@@ -5,7 +5,6 @@ as ``furuta run``, on a ROS domain of its own.
 """
 import os
 
-import numpy as np
 import pytest
 
 from conftest import next_domain

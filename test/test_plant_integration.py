@@ -27,7 +27,7 @@ from scipy.integrate import solve_ivp
 from furuta_sim.effects import (SEED_NOISE_SIGMA, Actuator, ArmSpring, JointFriction,
                                 PlantEffects, Sensors)
 from furuta_sim.model import PendulumParameters, derivative, total_energy
-from furuta_sim.plant import HANGING_AT_REST, Plant, with_effects
+from furuta_sim.plant import Plant, with_effects
 
 P = PendulumParameters()
 NO_NOISE = PlantEffects(sensors=Sensors(noise_sigma=(0.0, 0.0, 0.0, 0.0)))

@@ -230,7 +230,12 @@ def _start_recorder(group: ProcessGroup, options: RunOptions, values: dict,
     meta = {"scenario": yaml.safe_dump(options.scenario.doc, sort_keys=False),
             "params": params_file.read_text(), "seed": str(options.seed),
             "clock": "lockstep" if options.lockstep else "realtime", "plant": "sim",
-            "furuta_version": __version__, "topics": ",".join(record)}
+            "furuta_version": __version__, "topics": ",".join(record),
+            "param_files": yaml.safe_dump(
+                [str(params_dir() / f"{node}.yaml") for node in _NODE_MODULES]
+                + [str(params_dir() / f) for f in options.scenario.params]
+                + [str(Path(f).resolve()) for f in options.param_files]),
+            "sets": yaml.safe_dump(list(options.sets))}
     meta_file = options.run_dir / "bag_metadata.yaml"
     meta_file.write_text(yaml.safe_dump(meta, sort_keys=False))
     argv = [sys.executable, "-m", _RECORDER_MODULE, "--ros-args",

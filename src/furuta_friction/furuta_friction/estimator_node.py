@@ -24,7 +24,7 @@ from std_srvs.srv import Trigger
 
 from furuta_common import msgs, topics
 from furuta_common.node_main import run_node
-from furuta_common.qos import CONTROL_QOS, RECORD_QOS
+from furuta_common.qos import RECORD_QOS
 from furuta_common.ros_params import NodeParameters
 
 from .estimator_params import ESTIMATOR_TABLE, settings_from_values
