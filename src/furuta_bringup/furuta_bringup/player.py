@@ -9,12 +9,21 @@ from furuta_common.qos import RECORD_QOS
 
 
 def play(rows: list[tuple[str, str, int, bytes]], types: dict[str, str], *,
-         rate: float = 1.0) -> dict[str, int]:
-    """Publish ``rows`` (topic, type, time ns, CDR) at their recorded spacing / ``rate``."""
+         rate: float = 1.0, wait_for_subscribers_s: float = 5.0) -> dict[str, int]:
+    """Publish ``rows`` (topic, type, time ns, CDR) at their recorded spacing / ``rate``.
+
+    Before the first message it waits up to ``wait_for_subscribers_s`` for
+    every topic to have a subscriber (discovery takes a moment), so that a
+    tool started before the player gets the whole replay.
+    """
     counts = {t: 0 for t in types}
     with GraphClient("furuta_bag_player") as client:
         pubs = {t: client.publisher(message_class(m), t, RECORD_QOS) for t, m in types.items()}
-        client.spin_for(1.0)     # let subscribers match before the first message
+        deadline = time.monotonic() + wait_for_subscribers_s
+        while time.monotonic() < deadline and not all(
+                p.get_subscription_count() > 0 for p in pubs.values()):
+            client.spin_for(0.05)
+        client.spin_for(0.2)     # matched: let the reliable handshake settle
         start_wall = time.monotonic()
         start_bag = rows[0][2]
         for topic, _, stamp, data in rows:

@@ -87,6 +87,22 @@ def figures(signals: RunSignals, result: dict) -> list[tuple[str, str]]:
         ax.legend(loc="upper right")
         out.append(("The limit cycle before and after compensation", _png(fig)))
 
+    step = result.get("step")
+    if step and "step" in names:
+        p = names["step"]
+        m = (t >= p["t_start_s"] - 1.0) & (t < p["t_end_s"])
+        fig, axes = plt.subplots(2, 1, figsize=(10, 4), sharex=True)
+        axes[0].plot(t[m], phi_rel[m], lw=0.8, label="phi - offset")
+        axes[0].plot(t[m], signals.reference[m], lw=0.8, ls="--", label="reference (profiled)")
+        axes[0].set_ylabel("phi [rad]")
+        axes[0].legend(loc="lower right")
+        axes[1].plot(t[m], signals.theta[m], lw=0.8)
+        axes[1].set_ylabel("theta [rad]")
+        axes[1].set_xlabel("t [s]")
+        out.append((f"Step response: rise {_f(step['rise_time_s'])} s, overshoot "
+                    f"{_f(step['overshoot_pct'])} %, settling {_f(step['settling_time_s'])} s "
+                    "(the seed's fig. 5)", _png(fig)))
+
     curve = result.get("friction_curve")
     if curve:
         fig, ax = plt.subplots(figsize=(6, 4))
