@@ -26,7 +26,7 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 #: sides: a reliable writer only re-sends what its history still holds, so a
 #: slow reader (a recorder writing to disk on a loaded machine) would lose
 #: samples behind a short one while a lockstep graph runs faster than real time.
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 
