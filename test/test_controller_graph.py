@@ -32,7 +32,7 @@ def _run(tmp_path, scenario_doc, seed=0):
     from furuta_bringup.runner import RunOptions, run_graph
     from furuta_bringup.scenario import parse_scenario
     scenario = parse_scenario(scenario_doc)
-    _, facts, values = run_graph(RunOptions(scenario=scenario, run_dir=tmp_path / "run",
+    facts, values = run_graph(RunOptions(scenario=scenario, run_dir=tmp_path / "run",
                                             seed=seed, bag_path=tmp_path / "bag"))
     signals, bag_facts = signals_from_bag(read_bag(tmp_path / "bag"))
     return signals, {**facts, **bag_facts}, values

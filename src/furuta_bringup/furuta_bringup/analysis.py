@@ -37,13 +37,9 @@ def _joint_rows(messages) -> tuple[np.ndarray, np.ndarray]:
     """Sorted unique stamps and (theta, theta_dot, phi, phi_dot) rows of JointState messages."""
     rows = {}
     for _, msg in messages:
-        names = list(msg.name)
-        try:
-            arm, pend = names.index("arm"), names.index("pendulum")
-            x = (msg.position[pend], msg.velocity[pend], msg.position[arm], msg.velocity[arm])
-        except (ValueError, IndexError):
-            continue
-        rows[round(_stamp(msg), 9)] = [float(v) for v in x]
+        x = topics.joint_values(msg.name, msg.position, msg.velocity)
+        if x is not None:
+            rows[round(_stamp(msg), 9)] = list(x)
     stamps = np.array(sorted(rows))
     return stamps, np.array([rows[s] for s in stamps]).reshape(-1, 4)
 

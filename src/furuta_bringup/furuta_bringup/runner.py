@@ -9,7 +9,6 @@ run is repeatable for its seed.
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 import time
@@ -17,14 +16,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional
 
-import numpy as np
 import yaml
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
-from furuta_common import msgs, topics
+from furuta_common import topics
 from furuta_common.graph import GraphClient, GraphError
 from furuta_common.params import ParamError, load_yaml_parameters
 from furuta_common.processes import ProcessGroup
@@ -33,7 +30,6 @@ from furuta_common.qos import CLOCK_QOS, LATCHED_QOS, RECORD_QOS
 from .output import CliError, progress
 from .paths import params_dir
 from .scenario import Scenario
-from .signals import RunSignals
 from .recorder_params import TOPIC_TYPES
 from .tables import TABLES
 
@@ -101,11 +97,12 @@ def write_params(values: dict[str, dict[str, Any]], path: Path) -> None:
     path.write_text(text)
 
 
-def run_graph(options: RunOptions) -> tuple[RunSignals, dict, dict[str, dict[str, Any]]]:
+def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
     """Start the graph, play the scenario, stop it.
 
-    Returns the signals, facts of the run (samples, wall time, ...) and every
-    node's start-up parameter values.
+    Returns facts of the run (wall time, real-time factor, parameter file)
+    and every node's start-up parameter values; the signals are in the bag
+    (``options.bag_path``), read with :func:`furuta_bringup.analysis.signals_from_bag`.
     """
     options.run_dir.mkdir(parents=True, exist_ok=True)
     values = node_values(options)
@@ -143,11 +140,10 @@ def run_graph(options: RunOptions) -> tuple[RunSignals, dict, dict[str, dict[str
         # The recorder last, with time to close and merge its bag.
         group.stop(names=[n for n in _NODE_MODULES])
         group.stop(grace_s=60.0)
-    signals = collected.signals()
-    facts = {"samples": int(signals.t.size), "wall_time_s": wall,
+    facts = {"wall_time_s": wall,
              "realtime_factor": options.scenario.duration_s / wall if wall > 0 else None,
              "params_file": str(params_file)}
-    return signals, facts, values
+    return facts, values
 
 
 def _drain_recorder(client: GraphClient, group: ProcessGroup, collected: "_Collector") -> None:
@@ -177,49 +173,19 @@ def _logs(group: ProcessGroup) -> str:
 
 
 class _Collector:
+    """What the player needs to follow the run: the clock and the recorder's progress.
+
+    The run's signals come from its bag; the player does not collect them too
+    (it would compete with the lockstep graph for the CPU).
+    """
+
     def __init__(self, client: GraphClient) -> None:
-        self.states = client.collect(JointState, topics.JOINT_STATES, RECORD_QOS)
-        self.status = client.collect(Float64MultiArray, topics.CONTROLLER_STATUS, RECORD_QOS)
-        self.truth = client.collect(JointState, topics.SIM_TRUE_STATE, RECORD_QOS)
-        self.estimates = client.collect(Float64MultiArray, topics.FRICTION_ESTIMATE, RECORD_QOS)
         self.recorder = client.collect(Float64MultiArray, topics.RECORDER_STATUS, RECORD_QOS)
         self.clock_ns = -1
         client.node.create_subscription(Clock, "/clock", self._on_clock, CLOCK_QOS)
 
     def _on_clock(self, msg: Clock) -> None:
         self.clock_ns = max(self.clock_ns, msg.clock.sec * 1_000_000_000 + msg.clock.nanosec)
-
-    def signals(self) -> RunSignals:
-        by_stamp = {}
-        for m in self.states:
-            x = msgs.read_joint_state(m)
-            if x is not None:
-                by_stamp[round(msgs.stamp_seconds(m.header.stamp), 6)] = x
-        layout = topics.CONTROLLER_STATUS_LAYOUT
-        rows, xs = [], []
-        for s in self.status:
-            data = list(s.data)
-            stamp = data[layout.index("sample_stamp_s")]
-            if math.isfinite(stamp) and round(stamp, 6) in by_stamp:
-                rows.append(data)
-                xs.append(by_stamp[round(stamp, 6)])
-        st = np.array(rows) if rows else np.zeros((0, len(layout)))
-        x = np.array(xs) if xs else np.zeros((0, 4))
-        col = {name: st[:, i] for i, name in enumerate(layout)}
-        true_by_stamp = {}
-        for m in self.truth:
-            xt = msgs.read_joint_state(m)
-            if xt is not None:
-                true_by_stamp[round(msgs.stamp_seconds(m.header.stamp), 6)] = xt
-        nan4 = (np.nan,) * 4
-        true = np.array([true_by_stamp.get(round(t, 6), nan4) for t in col["sample_stamp_s"]])
-        est_width = len(topics.FRICTION_ESTIMATE_LAYOUT)
-        est = np.array([list(m.data) for m in self.estimates if len(m.data) == est_width]) \
-            if self.estimates else np.zeros((0, est_width))
-        return RunSignals(t=col["sample_stamp_s"], theta=x[:, 0], phi=x[:, 2], phi_dot=x[:, 3],
-                          mode=col["mode"].astype(int), reference=col["reference"],
-                          phi_offset=col["phi_offset"], u=col["u"], status=st,
-                          true=true.reshape(-1, 4), estimate=est.reshape(-1, est_width))
 
 
 def _start_recorder(group: ProcessGroup, options: RunOptions, values: dict,
@@ -251,7 +217,8 @@ def _wait_for_graph(client: GraphClient, group: ProcessGroup, recording: bool = 
         if group.failed():
             raise GraphError("a node exited at start")
         node = client.node
-        return (node.count_subscribers(topics.JOINT_STATES) >= 3 + int(recording)
+        # controller and estimator (and the recorder) take the state
+        return (node.count_subscribers(topics.JOINT_STATES) >= 2 + int(recording)
                 and node.count_publishers(topics.COMMAND) >= 1
                 and node.count_subscribers(topics.COMMAND) >= 2
                 and node.count_subscribers(topics.FRICTION_ESTIMATE) >= 1)

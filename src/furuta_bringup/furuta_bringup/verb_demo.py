@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     bag = Path(args.out) / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
     progress(f"furuta demo: {scenario.description}")
     progress(f"furuta demo: recording to {bag}")
-    _, facts, _ = run_graph(RunOptions(scenario=scenario, run_dir=bag.parent / (bag.name + ".run"),
+    facts, _ = run_graph(RunOptions(scenario=scenario, run_dir=bag.parent / (bag.name + ".run"),
                                        seed=args.seed, bag_path=bag))
     progress("furuta demo: analysing and writing the report")
     report, result = make_report(str(bag))

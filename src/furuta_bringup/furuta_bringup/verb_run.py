@@ -10,6 +10,9 @@ from .output import emit
 from .runner import RunOptions, run_graph
 from .scenario import ScenarioError, load_scenario
 from .output import CliError
+from .recorder_params import RECORDER_TABLE
+from furuta_common.params import ParamError
+
 from .analysis import analyze_bag
 from .verb_analyze import human
 from .bagfile import BagError
@@ -48,15 +51,14 @@ def run(args: argparse.Namespace) -> int:
     run_dir = bag.parent / (bag.name + ".run")
     record = [t for t in args.topics.split(",") if t] if args.topics else None
     if record is not None:
-        from .recorder_params import TOPIC_TYPES
-        unknown = [t for t in record if t not in TOPIC_TYPES]
-        if unknown:
-            raise CliError(f"cannot record {', '.join(unknown)} "
-                           f"(known: {', '.join(TOPIC_TYPES)})")
+        try:   # the recorder's own check, before any process starts
+            RECORDER_TABLE.resolve({"topics": ",".join(record)})
+        except ParamError as exc:
+            raise CliError(str(exc)) from None
     options = RunOptions(scenario=scenario, run_dir=run_dir, param_files=args.params,
                          sets=args.set, seed=args.seed, lockstep=args.lockstep,
                          bag_path=bag, record_topics=record)
-    signals, facts, values = run_graph(options)
+    facts, _ = run_graph(options)
     try:
         analysed = analyze_bag(bag)
     except BagError as exc:

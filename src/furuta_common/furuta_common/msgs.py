@@ -8,7 +8,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .topics import JOINT_NAMES
+from .topics import JOINT_NAMES, joint_values
 
 State = Tuple[float, float, float, float]
 
@@ -39,13 +39,8 @@ def read_joint_state(msg: JointState) -> Optional[State]:
     Joints are found by name, so any order is accepted; a message without
     both joints, without velocities or with a non-finite value is unusable.
     """
-    try:
-        arm = list(msg.name).index("arm")
-        pend = list(msg.name).index("pendulum")
-        x = (msg.position[pend], msg.velocity[pend], msg.position[arm], msg.velocity[arm])
-    except (ValueError, IndexError):
-        return None
-    if not all(math.isfinite(v) for v in x):
+    x = joint_values(msg.name, msg.position, msg.velocity)
+    if x is None or not all(math.isfinite(v) for v in x):
         return None
     return x  # type: ignore[return-value]
 

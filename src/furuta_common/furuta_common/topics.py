@@ -17,6 +17,22 @@ SIM_STATUS = "/furuta/sim/status"
 
 JOINT_NAMES = ("arm", "pendulum")
 
+
+def joint_values(names, position, velocity):
+    """(theta, theta_dot, phi, phi_dot) of a JointState's fields, joints found by name.
+
+    The one reading of the contract's layout, for rclpy messages and for
+    messages read from bags alike. None if a joint or a velocity is missing;
+    values are not checked.
+    """
+    names = list(names)
+    try:
+        arm, pend = names.index("arm"), names.index("pendulum")
+        return (float(position[pend]), float(velocity[pend]),
+                float(position[arm]), float(velocity[arm]))
+    except (ValueError, IndexError):
+        return None
+
 #: data layout of SIM_STATUS.
 SIM_STATUS_LAYOUT = ("applied_input", "command", "arm_stuck", "pendulum_stuck",
                      "refused_commands", "lockstep_timeouts")
