@@ -84,12 +84,16 @@ class JointFriction:
         """``True`` when the joint can stick (a Coulomb or stiction level)."""
         return self.static_level > 0.0
 
-    def sliding(self, velocity: float, direction: int) -> float:
-        """Friction while sliding in ``direction`` (+1 or -1) at ``velocity`` rad/s, u."""
+    def sliding(self, velocity, direction):
+        """Friction while sliding in ``direction`` (+1 or -1) at ``velocity`` rad/s, u.
+
+        Floats (the simulator) or arrays of equal shape (the gap analysis).
+        """
         level = self.coulomb
         if self.stiction > self.coulomb:
             ratio = velocity / self.stribeck_velocity
-            level += (self.stiction - self.coulomb) * math.exp(-ratio * ratio)
+            decay = math.exp(-ratio * ratio) if isinstance(ratio, float) else np.exp(-ratio * ratio)
+            level = level + (self.stiction - self.coulomb) * decay
         return direction * level + self.viscous * velocity + self.offset
 
     def at(self, velocity: float) -> float:
@@ -150,8 +154,13 @@ class Actuator:
             raise ValueError("actuator needs a finite gain, deadzone >= 0, limit > 0 "
                              "and delay_samples >= 0")
 
-    def shape(self, u: float) -> float:
-        """The applied command for a (delayed) command ``u``, u."""
+    def shape(self, u):
+        """The applied command for a (delayed) command ``u``, u (a float or an array)."""
+        if not isinstance(u, float):
+            u = self.gain * np.asarray(u, dtype=float)
+            if self.deadzone > 0.0:
+                u = np.where(np.abs(u) <= self.deadzone, 0.0, u - np.sign(u) * self.deadzone)
+            return np.clip(u, -self.limit, self.limit)
         u = self.gain * u
         if self.deadzone > 0.0:
             if abs(u) <= self.deadzone:

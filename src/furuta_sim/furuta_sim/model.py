@@ -32,6 +32,8 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Mapping, Tuple
 
+import numpy as np
+
 #: Standard gravity used by the seed's printed matrices (eq. 5 and 6 come out
 #: to their digits with 9.81, not with the 9.8 of the text; NOTES.md).
 G_SEED = 9.81
@@ -112,19 +114,29 @@ class PendulumParameters:
         return cls(**kwargs)
 
 
-def mass_matrix(p: PendulumParameters, theta: float) -> Tuple[float, float, float]:
-    """Entries (m11, m12, m22) of the symmetric mass matrix at ``theta``, kg m^2."""
-    s, c = math.sin(theta), math.cos(theta)
+def _sin_cos(theta):
+    """sin and cos of a float (math, fast for the simulator) or of an array (numpy)."""
+    if isinstance(theta, float):
+        return math.sin(theta), math.cos(theta)
+    return np.sin(theta), np.cos(theta)
+
+
+def mass_matrix(p: PendulumParameters, theta):
+    """Entries (m11, m12, m22) of the symmetric mass matrix at ``theta``, kg m^2.
+
+    ``theta`` may be a float or an array (then every entry but m11 is an array);
+    the gap analysis evaluates the same equations over whole recordings.
+    """
+    s, c = _sin_cos(theta)
     return p.a, p.c * c, p.b + p.a * s * s
 
 
-def bias_torques(p: PendulumParameters, theta: float, theta_dot: float,
-                 phi_dot: float) -> Tuple[float, float]:
+def bias_torques(p: PendulumParameters, theta, theta_dot, phi_dot):
     """Coriolis, centrifugal and gravity terms moved to the right-hand side, N m.
 
-    The equations of motion are ``M(theta) q'' = bias + tau``.
+    The equations of motion are ``M(theta) q'' = bias + tau``. Floats or arrays.
     """
-    s, c = math.sin(theta), math.cos(theta)
+    s, c = _sin_cos(theta)
     bias_theta = p.a * s * c * phi_dot * phi_dot + p.d * s
     bias_phi = p.c * s * theta_dot * theta_dot - 2.0 * p.a * s * c * theta_dot * phi_dot
     return bias_theta, bias_phi

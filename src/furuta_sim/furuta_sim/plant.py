@@ -76,8 +76,14 @@ class Plant:
         self.reset(initial_state)
 
     # ------------------------------------------------------------------ state
-    def reset(self, state: Sequence[float] = HANGING_AT_REST, seed: Optional[int] = None) -> None:
-        """Put the plant at ``state`` at t = 0 and restart the noise generator."""
+    def reset(self, state: Sequence[float] = HANGING_AT_REST, seed: Optional[int] = None, *,
+              pending: Sequence[float] = ()) -> None:
+        """Put the plant at ``state`` at t = 0 and restart the noise generator.
+
+        ``pending`` are commands already sent but not yet applied (an input
+        delay's line, oldest first); missing ones are zero. Predictions from a
+        recorded state (the gap analysis) pass the recorded commands here.
+        """
         if len(state) != 4 or not all(math.isfinite(v) for v in state):
             raise ValueError(f"initial state must be 4 finite numbers, got {list(state)}")
         if seed is not None:
@@ -87,7 +93,9 @@ class Plant:
         self.samples = 0
         self.applied_input = 0.0
         self.rng = np.random.default_rng(self._seed)
-        self._delay_line: deque[float] = deque([0.0] * self.effects.actuator.delay_samples)
+        delay = self.effects.actuator.delay_samples
+        line = [float(v) for v in pending][-delay:] if delay else []
+        self._delay_line: deque[float] = deque([0.0] * (delay - len(line)) + line)
         self._modes = [self._initial_mode(0), self._initial_mode(1)]
 
     def configure(self, effects: PlantEffects, *, h: Optional[float] = None,

@@ -1,0 +1,76 @@
+"""The validation cases: truth plants with an effect withheld from the nominal one.
+
+Each case names the effect (or pair) the truth plant has and the nominal
+model lacks, at a magnitude a real rig of the seed's size shows, with the
+seed's sensor noise. Magnitudes, with their reasons:
+
+* arm Coulomb 0.03 u: the seed's own estimate (eq. 18);
+* arm viscous 0.005 u/(rad/s): the seed's fit gave 0.002 to 0.005;
+* arm friction offset 0.003 u: the seed's direction dependence;
+* arm stiction 0.045 u over a Coulomb level of 0.03 (the nominal keeps that
+  Coulomb: breakaway friction is only ever seen on top of Coulomb friction),
+  Stribeck velocity 0.05 rad/s;
+* pendulum Coulomb 2e-4 u (2 mN m) and viscous 1e-4 u/(rad/s): a small
+  ball bearing; the pendulum's own inertia is 40 times below the arm's, so
+  its joint friction is a small force;
+* input dead zone 0.01 u and gain 0.9: a motor amplifier's offset band and a
+  10 % gain error;
+* input delay 2 samples (20 ms at 100 Hz): a USB or serial round trip;
+* pendulum sensor offset 0.015 rad (0.9 degree): an upright calibration
+  error, the seed's suspect for part of its limit cycle;
+* arm spring 0.003 u/rad: an encoder cable that pulls back with 0.003 u for
+  each radian the arm turns (the Qube's main unmodelled effect).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+from .candidates import NONE
+
+#: Plant parameters of each single effect at its validation magnitude.
+EFFECT_VALUES: dict[str, dict] = {
+    "coulomb_arm": {"arm_friction.coulomb": 0.03},
+    "viscous_arm": {"arm_friction.viscous": 0.005},
+    "friction_offset_arm": {"arm_friction.offset": 0.003},
+    "stiction_arm": {"arm_friction.stiction": 0.045, "arm_friction.stribeck_velocity": 0.05},
+    "coulomb_pendulum": {"pendulum_friction.coulomb": 2e-4},
+    "viscous_pendulum": {"pendulum_friction.viscous": 1e-4},
+    "input_deadzone": {"actuator.deadzone": 0.01},
+    "input_gain": {"actuator.gain": 0.9},
+    "input_delay": {"actuator.delay_samples": 2},
+    "sensor_offset_pendulum": {"sensor.offset_theta": 0.015},
+    "spring_arm": {"spring.stiffness": 0.003},
+    NONE: {},
+}
+
+#: What the nominal model of a case keeps that the base plant lacks.
+_NOMINAL_EXTRA: dict[str, dict] = {"stiction_arm": {"arm_friction.coulomb": 0.03}}
+
+#: Pairs: one effect does not explain the gap.
+PAIRS: tuple[tuple[str, str], ...] = (
+    ("coulomb_arm", "spring_arm"),
+    ("viscous_arm", "input_delay"),
+    ("coulomb_arm", "sensor_offset_pendulum"),
+)
+
+
+@dataclass(frozen=True)
+class Case:
+    """A truth plant and the nominal model it is diagnosed against (parameter overrides)."""
+
+    effect: str                     # the expected verdict
+    nominal: Mapping = field(default_factory=dict)
+    truth: Mapping = field(default_factory=dict)
+
+
+def cases(*, pairs: bool = True) -> list[Case]:
+    """Every single effect, ``none``, and (by default) the pairs."""
+    out = []
+    for name, values in EFFECT_VALUES.items():
+        extra = _NOMINAL_EXTRA.get(name, {})
+        out.append(Case(name, dict(extra), {**extra, **values}))
+    if pairs:
+        for a, b in PAIRS:
+            out.append(Case(f"{a}+{b}", {}, {**EFFECT_VALUES[a], **EFFECT_VALUES[b]}))
+    return out

@@ -1,0 +1,98 @@
+"""A recording as the gap analysis sees it: states, commands, sample intervals.
+
+The analysis works on sample intervals: the measured state at the start of
+an interval, the command that answered it (held over the interval, as the
+plant applies it) and the measured state at its end. An interval is usable
+when both ends are finite, its length is the recording's sample period
+within 10 %, and its command is known. Missing samples (a gap in the stamps)
+and repeated ones (removed before this point, counted by the reader) are
+therefore skipped, not interpolated, and their counts are reported.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import GapError
+
+#: Shortest recording worth diagnosing: the fit needs training and held-out
+#: parts of a few seconds each.
+MIN_INTERVALS = 300
+
+_PERIOD_TOLERANCE = 0.1
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Measured signals, one row per sample.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample stamps, s, increasing.
+    x : ndarray, shape (n, 4)
+        Measured (theta, theta_dot, phi, phi_dot), rad and rad/s.
+    u : ndarray, shape (n,)
+        The command that answered each sample, u; NaN where unknown.
+    mode : ndarray, shape (n,)
+        Controller mode per sample (0 swing-up, 1 balance, ...), -1 unknown.
+    facts : dict
+        What the reader found (repeated samples and so on), reported as is.
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    mode: np.ndarray
+    facts: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = self.t.shape[0]
+        if self.x.shape != (n, 4) or self.u.shape != (n,) or self.mode.shape != (n,):
+            raise GapError(f"recording arrays disagree: t {self.t.shape}, x {self.x.shape}, "
+                           f"u {self.u.shape}, mode {self.mode.shape}")
+        if n < 2 or not np.all(np.diff(self.t) > 0):
+            raise GapError("recording stamps must be at least two and strictly increasing")
+
+    @property
+    def sample_period(self) -> float:
+        """Median spacing of the stamps, s."""
+        return float(np.median(np.diff(self.t)))
+
+
+@dataclass(frozen=True)
+class Intervals:
+    """The usable sample intervals of a recording (index k: from sample k to k+1)."""
+
+    recording: Recording
+    k: np.ndarray              # start sample of each usable interval
+    h: float                   # sample period, s
+    counts: dict               # why intervals were skipped
+
+    @property
+    def n(self) -> int:
+        """Number of usable intervals."""
+        return int(self.k.size)
+
+
+def usable_intervals(rec: Recording) -> Intervals:
+    """The intervals of ``rec`` the analysis can use, with the reasons for the others."""
+    h = rec.sample_period
+    dt = np.diff(rec.t)
+    regular = np.abs(dt - h) <= _PERIOD_TOLERANCE * h
+    finite = np.isfinite(rec.x).all(axis=1)
+    known_u = np.isfinite(rec.u[:-1])
+    ok = regular & finite[:-1] & finite[1:] & known_u
+    counts = {
+        "intervals": int(dt.size),
+        "usable": int(ok.sum()),
+        "irregular": int((~regular).sum()),
+        "missing_samples": int(np.sum(np.maximum(np.round(dt / h) - 1, 0))),
+        "non_finite_state": int((regular & ~(finite[:-1] & finite[1:])).sum()),
+        "unknown_command": int((regular & finite[:-1] & finite[1:] & ~known_u).sum()),
+    }
+    if counts["usable"] < MIN_INTERVALS:
+        raise GapError(f"only {counts['usable']} usable sample intervals (of {dt.size}); "
+                       f"the diagnosis needs at least {MIN_INTERVALS}")
+    return Intervals(rec, np.flatnonzero(ok), h, counts)

@@ -1,0 +1,251 @@
+"""Which effect: fit every candidate on the training part, score it on the held-out part.
+
+Scores are held-out residuals in noise units. Three ways to get them, from
+cheap to exact:
+
+* force model: the nominal residual minus the fitted effect's predicted
+  change of the generalised force (:func:`furuta_gap.fit.predicted_change`);
+* relative to a current fit: its *simulator* residual minus the predicted
+  change from it (used when adding an effect to a fit, so the force model's
+  small errors on a large effect do not drown a small second effect);
+* simulator: the one-step residual of the augmented plant itself.
+
+Decisions are taken on simulator scores only.
+"""
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Callable, Mapping, Optional
+
+import numpy as np
+
+from .candidates import CANDIDATES
+from .fit import Fit, fit
+from .model import Context, joint_forces, one_step, with_values
+from .stats import variance_inflation
+
+#: Largest number of training intervals a fit uses (evenly spread); beyond it
+#: the parameters do not get better, only slower.
+MAX_FIT_INTERVALS = 15000
+
+_EQUIVALENT_SIGMA = 2.0
+
+
+@dataclass
+class Scored:
+    """A fit and its held-out residual."""
+
+    fit: Fit
+    weighted: np.ndarray         # (m_test, 2) held-out residual in noise units
+    by: str                      # "force_model" or "simulator"
+
+    @property
+    def total(self) -> float:
+        """Held-out weighted sum of squares."""
+        return float(np.sum(self.weighted ** 2))
+
+
+def significance(before: np.ndarray, after: np.ndarray) -> float:
+    """How many standard deviations the change from ``before`` to ``after`` is above noise.
+
+    Both are held-out residuals in noise units. With c = before - after (what
+    the effect takes away), the statistic is sum(before * c) / sqrt(sum(c^2)):
+    the matched-filter correlation of the residual with the effect's shape.
+    If ``before`` is unit white noise that the effect does not explain, it is
+    standard normal whatever the effect, so a fitted effect cannot pass by
+    having parameters; a real one scores in the tens or hundreds. It is
+    divided by the square root of ``before``'s variance inflation
+    (:func:`furuta_gap.stats.variance_inflation`), which is about 1 for white
+    noise.
+    """
+    c = (before - after).ravel()
+    norm = math.sqrt(float(c @ c))
+    if norm == 0.0:
+        return 0.0
+    # A residual that is not white (what an effect leaves when it is fitted
+    # to the wrong cause) makes sums of it vary more: count that in.
+    inflation = max(variance_inflation(before[:, 0]), variance_inflation(before[:, 1]))
+    return float(before.ravel() @ c) / (norm * math.sqrt(inflation))
+
+
+class EffectSearch:
+    """The fits and scores of one recording against one nominal plant.
+
+    Parameters
+    ----------
+    nominal : mapping
+        The nominal plant's parameter values.
+    ctx : Context
+        Every usable interval.
+    residual, weight : ndarray, shape (m, 2)
+        The nominal simulator's residual (u) and 1 / its noise sigma.
+    test : ndarray of bool, shape (m,)
+        The held-out intervals.
+    progress : callable
+        Receives one line per step.
+    """
+
+    def __init__(self, nominal: Mapping, ctx: Context, residual: np.ndarray, weight: np.ndarray,
+                 test: np.ndarray, progress: Callable[[str], None]) -> None:
+        self.nominal = nominal
+        self.progress = progress
+        train = np.flatnonzero(~test)
+        if train.size > MAX_FIT_INTERVALS:
+            train = train[np.linspace(0, train.size - 1, MAX_FIT_INTERVALS).astype(int)]
+        self._train = train
+        self._test = np.flatnonzero(test)
+        self.ctx_train, self.ctx_test = ctx.subset(train), ctx.subset(self._test)
+        self._w_train, self._w_test = weight[train], weight[self._test]
+        self._r_train, self._r_test = residual[train], residual[self._test]
+        self._f_train = joint_forces(nominal, self.ctx_train)
+        self._f_test = joint_forces(nominal, self.ctx_test)
+        self.nominal_weighted = self._r_test * self._w_test
+        self._linearised: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        u = ctx.u_history[ctx.k]
+        self.scales = {"command": float(np.percentile(np.abs(u), 90)) or 0.1,
+                       "phi": float(np.median(ctx.phi_mid))}
+
+    # ----------------------------------------------------------------- scores
+    def fit(self, candidates, *, base: Optional[Mapping] = None, anchored=(),
+            around: Optional[Fit] = None) -> Fit:
+        """Fit ``candidates`` on the training part (linearised around ``around`` if given)."""
+        base = self.nominal if base is None else base
+        if around is None:
+            force, target = self._f_train, self._r_train
+        else:
+            if around.name not in self._linearised:
+                self._linearised[around.name] = (joint_forces(around.values, self.ctx_train),
+                                                 one_step(around.values, self.ctx_train))
+            force, target = self._linearised[around.name]
+        return fit(candidates, base, force, target, self._w_train, self.ctx_train, self.scales,
+                   anchored=anchored)
+
+    def force_score(self, f: Fit, around: Optional[Scored] = None) -> Scored:
+        """Force-model score, from the nominal residual or from ``around``'s simulator one."""
+        if around is None:
+            change = joint_forces(f.values, self.ctx_test) - self._f_test
+            return Scored(f, (self._r_test - change) * self._w_test, "force_model")
+        change = joint_forces(f.values, self.ctx_test) - joint_forces(around.fit.values,
+                                                                      self.ctx_test)
+        return Scored(f, around.weighted - change * self._w_test, "force_model")
+
+    def sim_score(self, f: Fit) -> Scored:
+        """The augmented simulator's held-out residual."""
+        self.progress(f"gap: scoring {f.name} with the simulator")
+        return Scored(f, one_step(f.values, self.ctx_test) * self._w_test, "simulator")
+
+    # -------------------------------------------------------------- decisions
+    def singles(self) -> list[Scored]:
+        """Every candidate fitted alone, force-model scored, best first."""
+        out = []
+        for c in CANDIDATES:
+            self.progress(f"gap: fitting {c.name}")
+            out.append(self.force_score(self.fit([c])))
+        return sorted(out, key=lambda s: s.total)
+
+    def reduction(self, s: Scored, before: np.ndarray, floor_sd: float) -> float:
+        """Share of the gap of ``before`` (above the noise floor) that ``s`` removes."""
+        floor = 2.0 * before.shape[0]
+        gap = max(float(np.sum(before ** 2)) - floor, 3.0 * floor_sd)
+        return (float(np.sum(before ** 2)) - s.total) / gap
+
+    def choose_single(self, verified: list[Scored], min_sigma: float,
+                      min_reduction: float, floor_sd: float) -> Optional[Scored]:
+        """The accepted single effect: significant, large, and the simplest of the best."""
+        before = self.nominal_weighted
+        eligible = [s for s in verified if significance(before, s.weighted) >= min_sigma
+                    and self.reduction(s, before, floor_sd) >= min_reduction]
+        if not eligible:
+            return None
+        best = min(eligible, key=lambda s: s.total)
+        peers = [s for s in eligible
+                 if s is best or significance(s.weighted, best.weighted) < _EQUIVALENT_SIGMA]
+        return min(peers, key=lambda s: (s.fit.size, s.total))
+
+    def refine(self, s: Scored, rounds: int = 3) -> Scored:
+        """Refit ``s`` linearised around its own simulator residual while that helps.
+
+        The force model is a first-order picture of stick-slip; a round or two
+        of fitting to what the simulator still misses (Gauss-Newton with the
+        simulator) lands the parameters where the simulator agrees best.
+        """
+        cands = s.fit.candidates
+        for _ in range(rounds):
+            trial = self.sim_score(self.fit(cands, base=s.fit.values, anchored=cands,
+                                            around=s.fit))
+            if trial.total >= s.total * (1.0 - 1e-4):
+                break
+            s = trial
+        return s
+
+    def prune(self, chosen: Scored, *, min_sigma: float, min_reduction: float,
+              floor_sd: float) -> Scored:
+        """Drop effects of a combination that the others make redundant.
+
+        Forward selection can take an effect that a later one explains
+        better (an arm friction offset before the spring that causes it).
+        """
+        while len(chosen.fit.candidates) > 1:
+            weakest = None
+            for c in chosen.fit.candidates:
+                rest = tuple(x for x in chosen.fit.candidates if x is not c)
+                base = with_values(chosen.fit.values, {k: self.nominal[k] for k in c.keys})
+                reduced = self.refine(self.sim_score(self.fit(rest, base=base, anchored=rest)),
+                                      rounds=2)
+                sigma = significance(reduced.weighted, chosen.weighted)
+                share = self.reduction(chosen, reduced.weighted, floor_sd)
+                self.progress(f"gap: {c.name} in {chosen.fit.name}: {sigma:.1f} sigma, "
+                              f"{100 * share:.0f} % of the gap without it")
+                if sigma < min_sigma or share < min_reduction:
+                    if weakest is None or sigma < weakest[0]:
+                        weakest = (sigma, reduced)
+            if weakest is None:
+                break
+            chosen = weakest[1]
+        return chosen
+
+    def grow(self, chosen: Scored, leaders: list[Fit], *, max_effects: int, verify: int,
+             min_sigma: float, min_reduction: float, floor_sd: float) -> Scored:
+        """Add effects to ``chosen`` while each addition is significant and large enough.
+
+        Pairs of the ``leaders`` (the best singles) compete with the first
+        addition: the best single effect need not be part of the best pair.
+        """
+        chosen = self.refine(chosen)
+        pairs = []
+        for a, b in itertools.combinations(leaders, 2):
+            if not set(a.parameters) & set(b.parameters):
+                self.progress(f"gap: fitting {a.name}+{b.name}")
+                both = (*a.candidates, *b.candidates)
+                base = with_values(self.nominal, {**a.parameters, **b.parameters})
+                pairs.append(self.fit(both, base=base, anchored=both))
+        while len(chosen.fit.candidates) < max_effects:
+            taken = {k for c in chosen.fit.candidates for k in c.keys}
+            trials = [p for p in pairs if len(p.candidates) == len(chosen.fit.candidates) + 1]
+            for c in CANDIDATES:
+                if c not in chosen.fit.candidates and not taken & set(c.keys):
+                    self.progress(f"gap: fitting {chosen.fit.name}+{c.name}")
+                    trials.append(self.fit([*chosen.fit.candidates, c], base=chosen.fit.values,
+                                           anchored=chosen.fit.candidates, around=chosen.fit))
+            scored = sorted((self.force_score(t, around=chosen) for t in trials),
+                            key=lambda s: s.total)
+            passed = []
+            for trial in scored[:verify]:
+                if trial.total >= chosen.total:
+                    break
+                sim = self.sim_score(trial.fit)
+                sigma = significance(chosen.weighted, sim.weighted)
+                share = self.reduction(sim, chosen.weighted, floor_sd)
+                ok = sigma >= min_sigma and share >= min_reduction
+                self.progress(f"gap: {sim.fit.name} over {chosen.fit.name}: {sigma:.1f} sigma, "
+                              f"removes {100 * share:.0f} % of the gap left"
+                              + ("" if ok else " (not taken)"))
+                if ok:
+                    passed.append(sim)
+            if not passed:
+                break
+            chosen = self.refine(min(passed, key=lambda s: s.total))
+        return self.prune(chosen, min_sigma=min_sigma, min_reduction=min_reduction,
+                          floor_sd=floor_sd)

@@ -1,0 +1,64 @@
+"""Small statistics the diagnosis rests on (no rclpy)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Autocorrelation lags summed for the effective sample size.
+_MAX_LAG = 200
+
+
+def autocorrelation(series: np.ndarray, lags: int) -> np.ndarray:
+    """Sample autocorrelation of ``series`` at lags 0..lags (FFT, biased estimator)."""
+    x = np.asarray(series, float) - np.mean(series)
+    n = x.size
+    size = 1 << (2 * n - 1).bit_length()
+    spectrum = np.fft.rfft(x, size)
+    acov = np.fft.irfft(spectrum * np.conj(spectrum), size)[:lags + 1] / n
+    return acov / acov[0] if acov[0] > 0 else np.zeros(lags + 1)
+
+
+def cross_correlation(a: np.ndarray, b: np.ndarray, lags: int) -> tuple[np.ndarray, np.ndarray]:
+    """Correlation of a[k] with b[k - lag] for lag in -lags..lags; (lags, values)."""
+    a = np.asarray(a, float) - np.mean(a)
+    b = np.asarray(b, float) - np.mean(b)
+    n = a.size
+    norm = math.sqrt(float(a @ a) * float(b @ b))
+    out = np.zeros(2 * lags + 1)
+    if norm > 0:
+        for i, lag in enumerate(range(-lags, lags + 1)):
+            if lag >= 0:
+                out[i] = a[lag:] @ b[:n - lag]
+            else:
+                out[i] = a[:n + lag] @ b[-lag:]
+        out /= norm
+    return np.arange(-lags, lags + 1), out
+
+
+def variance_inflation(series: np.ndarray) -> float:
+    """n / n_eff of an autocorrelated series: 1 + 2 sum of its autocorrelations.
+
+    The sum runs until the autocorrelation first drops below 0.05 (a common
+    truncation), so white noise gives about 1.
+    """
+    n = series.size
+    if n < 4:
+        return 1.0
+    rho = autocorrelation(series, min(_MAX_LAG, n - 2))
+    total = 0.0
+    for value in rho[1:]:
+        if value < 0.05:
+            break
+        total += value
+    return 1.0 + 2.0 * total
+
+
+def paired_t(difference: np.ndarray) -> float:
+    """t statistic of the mean of a paired, autocorrelated difference series."""
+    n = difference.size
+    sd = float(np.std(difference))
+    if n < 2 or sd == 0.0:
+        return 0.0 if float(np.mean(difference)) == 0.0 else math.copysign(math.inf,
+                                                                            np.mean(difference))
+    return float(np.mean(difference)) / (sd * math.sqrt(variance_inflation(difference) / n))
