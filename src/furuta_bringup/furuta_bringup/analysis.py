@@ -104,7 +104,8 @@ def signals_from_bag(bag: BagContents) -> tuple[RunSignals, dict]:
     est = [list(m.data) for _, m in bag.messages.get(topics.FRICTION_ESTIMATE, [])
            if len(m.data) == est_width]
     estimate = np.array(est) if est else np.zeros((0, est_width))
-    return RunSignals(t=t, theta=x[:, 0], phi=x[:, 2], phi_dot=x[:, 3], mode=mode,
+    return RunSignals(t=t, theta=x[:, 0], theta_dot=x[:, 1], phi=x[:, 2], phi_dot=x[:, 3],
+                      mode=mode,
                       reference=reference, phi_offset=offset, u=u, status=status,
                       true=true, estimate=estimate), facts
 

@@ -17,7 +17,8 @@ from furuta_common import topics  # noqa: E402
 from .signals import RunSignals  # noqa: E402
 
 
-def _png(fig) -> str:
+def png(fig) -> str:
+    """A figure as base64 PNG (the figure is closed)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -44,7 +45,7 @@ def figures(signals: RunSignals, result: dict) -> list[tuple[str, str]]:
     axes[1].legend(loc="upper right")
     for ax in axes:
         _shade_phases(ax, phases)
-    out.append(("Measured pendulum and arm angles (phases shaded)", _png(fig)))
+    out.append(("Measured pendulum and arm angles (phases shaded)", png(fig)))
 
     fig, ax = plt.subplots(figsize=(10, 3))
     ax.plot(t, signals.u, lw=0.6, label="u (sent)")
@@ -55,7 +56,7 @@ def figures(signals: RunSignals, result: dict) -> list[tuple[str, str]]:
     ax.set_xlabel("t [s]")
     ax.legend(loc="upper right")
     _shade_phases(ax, phases)
-    out.append(("Control signal and friction compensation", _png(fig)))
+    out.append(("Control signal and friction compensation", png(fig)))
 
     if signals.estimate.shape[0]:
         est_layout = topics.FRICTION_ESTIMATE_LAYOUT
@@ -71,7 +72,7 @@ def figures(signals: RunSignals, result: dict) -> list[tuple[str, str]]:
         ax.set_ylabel("coefficient [u, u/(rad/s)]")
         ax.set_xlabel("t [s]")
         ax.legend(loc="upper right")
-        out.append(("RLS friction estimate (dotted: the simulated plant's values)", _png(fig)))
+        out.append(("RLS friction estimate (dotted: the simulated plant's values)", png(fig)))
 
     names = {p["name"]: p for p in phases}
     if "balance_no_comp" in names and "balance_comp" in names:
@@ -85,7 +86,7 @@ def figures(signals: RunSignals, result: dict) -> list[tuple[str, str]]:
         ax.set_xlabel("t - phase start [s]")
         ax.set_ylabel("phi [rad]")
         ax.legend(loc="upper right")
-        out.append(("The limit cycle before and after compensation", _png(fig)))
+        out.append(("The limit cycle before and after compensation", png(fig)))
 
     step = result.get("step")
     if step and "step" in names:
@@ -101,7 +102,7 @@ def figures(signals: RunSignals, result: dict) -> list[tuple[str, str]]:
         axes[1].set_xlabel("t [s]")
         out.append((f"Step response: rise {_f(step['rise_time_s'])} s, overshoot "
                     f"{_f(step['overshoot_pct'])} %, settling {_f(step['settling_time_s'])} s "
-                    "(the seed's fig. 5)", _png(fig)))
+                    "(the seed's fig. 5)", png(fig)))
 
     curve = result.get("friction_curve")
     if curve:
@@ -114,7 +115,7 @@ def figures(signals: RunSignals, result: dict) -> list[tuple[str, str]]:
         ax.set_ylabel("friction [u]")
         ax.axhline(0, color="k", lw=0.5)
         ax.legend()
-        out.append(("Friction against velocity (the seed's fig. 2)", _png(fig)))
+        out.append(("Friction against velocity (the seed's fig. 2)", png(fig)))
     return out
 
 
@@ -125,24 +126,30 @@ def write_report(path: Path, signals: RunSignals, result: dict) -> Path:
             p["name"], p["t_start_s"], p["t_end_s"], _f(p["phi_rms"]), _f(p["phi_p2p"]),
             _f(p["phi_mean_error"]), _f(p["theta_rms"]), _f(p.get("limit_cycle_hz"))))
         + "</tr>" for p in result["phases"])
-    figs = "".join(f"<figure><img src='data:image/png;base64,{png}'/>"
-                   f"<figcaption>{html.escape(caption)}</figcaption></figure>"
-                   for caption, png in figures(signals, result))
     ct = result["catch_time_s"]
-    body = f"""<!doctype html><html><head><meta charset="utf-8">
-<title>Furuta run: {html.escape(result['scenario'])}</title>
+    intro = (f"<p>Bag: {html.escape(str(result.get('bag_path', result.get('bag', ''))))}; "
+             f"{result['samples']} samples at {result['sample_period_s'] * 1e3:.1f} ms; "
+             f"caught at {'%.2f s' % ct if ct is not None else 'never'}.</p>"
+             "<table><tr><th>phase</th><th>start s</th><th>end s</th><th>phi RMS rad</th>"
+             "<th>phi p2p rad</th><th>phi mean error rad</th><th>theta RMS rad</th>"
+             f"<th>cycle Hz</th></tr>{rows}</table>")
+    path.write_text(html_page(f"Furuta run: {result['scenario']}", intro,
+                              figures(signals, result)))
+    return path
+
+
+def html_page(title: str, intro_html: str, figs: list[tuple[str, str]]) -> str:
+    """A self-contained page: a title, some HTML, then (caption, base64 PNG) figures."""
+    body = "".join(f"<figure><img src='data:image/png;base64,{png}'/>"
+                   f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+                   for caption, png in figs)
+    return f"""<!doctype html><html><head><meta charset="utf-8">
+<title>{html.escape(title)}</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}}
 table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}
 figure{{margin:1em 0}}img{{max-width:100%}}</style></head><body>
-<h1>Furuta run: {html.escape(result['scenario'])}</h1>
-<p>Bag: {html.escape(str(result.get('bag_path', result.get('bag', ''))))};
-{result['samples']} samples at {result['sample_period_s'] * 1e3:.1f} ms;
-caught at {'%.2f s' % ct if ct is not None else 'never'}.</p>
-<table><tr><th>phase</th><th>start s</th><th>end s</th><th>phi RMS rad</th>
-<th>phi p2p rad</th><th>phi mean error rad</th><th>theta RMS rad</th><th>cycle Hz</th></tr>
-{rows}</table>{figs}</body></html>"""
-    path.write_text(body)
-    return path
+<h1>{html.escape(title)}</h1>
+{intro_html}{body}</body></html>"""
 
 
 def _f(value) -> str:

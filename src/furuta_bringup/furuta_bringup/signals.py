@@ -12,6 +12,7 @@ class RunSignals:
 
     t: np.ndarray            # sample stamps, s
     theta: np.ndarray        # measured, rad
+    theta_dot: np.ndarray    # measured, rad/s
     phi: np.ndarray          # measured, rad (absolute)
     phi_dot: np.ndarray      # measured, rad/s
     mode: np.ndarray

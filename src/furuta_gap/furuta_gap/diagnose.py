@@ -209,4 +209,18 @@ def _multi_step(nominal: Mapping, chosen: Optional[Scored], ctx: Context, starts
     return out
 
 
-__all__ = ["Diagnosis", "Options", "diagnose"]
+
+
+def gap_reduction(rec: Recording, nominal: Mapping, values: Mapping) -> float:
+    """Share of the whole recording's gap (above the noise floor) that ``values`` removes.
+
+    For scoring a model found on another run: every usable interval of
+    ``rec`` is held out from that fit.
+    """
+    iv = usable_intervals(rec)
+    ctx = make_context(iv, nominal)
+    weight = 1.0 / noise_sigma(nominal, ctx)
+    before = float(np.sum((one_step(nominal, ctx) * weight) ** 2))
+    after = float(np.sum((one_step(values, ctx) * weight) ** 2))
+    gap = max(before - 2.0 * iv.n, 3.0 * math.sqrt(4.0 * iv.n))
+    return (before - after) / gap

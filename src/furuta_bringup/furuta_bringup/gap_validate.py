@@ -1,0 +1,87 @@
+"""``furuta gap validate``: the diagnosis on runs whose effect it is not told.
+
+For every case of :mod:`furuta_gap.cases` and every seed, the truth plant
+runs the ``gap`` scenario on the node graph (``furuta run``'s engine, the
+normal recorded-bag path), and the bag is diagnosed against the case's
+nominal plant. Each case is also scored across runs: the model found on the
+run of seed s is scored, whole, on the run of the next seed (same truth,
+other noise): the effect found on one run must shrink the gap on another.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+from furuta_gap.cases import Case, cases
+from furuta_gap.diagnose import diagnose, gap_reduction
+
+from .gap_bag import recording_from_bag
+from .plant_config import plant_values
+from .runner import RunOptions, run_graph
+from .scenario import load_scenario
+
+SCENARIO = "gap"
+
+
+def _record(case: Case, seed: int, work: Path) -> Path:
+    folder = work / case.effect
+    folder.mkdir(parents=True, exist_ok=True)
+    truth = folder / "truth_plant.yaml"
+    if not truth.exists():
+        from furuta_sim.plant_params import PLANT_TABLE
+        truth.write_text(PLANT_TABLE.to_yaml(plant_values(overrides=dict(case.truth))))
+    bag = folder / f"seed{seed}"
+    if not bag.exists():
+        run_graph(RunOptions(scenario=load_scenario(SCENARIO), run_dir=folder / f"seed{seed}.run",
+                             param_files=[str(truth)], seed=seed, lockstep=True, bag_path=bag))
+    return bag
+
+
+def validate(seeds: int, work: Path, *, pairs: bool = True,
+             only: Optional[Sequence[str]] = None,
+             progress: Callable[[str], None] = lambda _: None) -> dict:
+    """Run every case for seeds 1..``seeds``; the contract's ``cases`` and ``top1_accuracy``."""
+    chosen = [c for c in cases(pairs=pairs) if not only or c.effect in only]
+    rows = []
+    for case in chosen:
+        nominal = plant_values(overrides=dict(case.nominal))
+        found = {}
+        for seed in range(1, seeds + 1):
+            progress(f"gap validate: {case.effect}, seed {seed}: recording")
+            rec, _ = recording_from_bag(_record(case, seed, work))
+            d = diagnose(rec, nominal)
+            verdict = d.result["verdict"]
+            top = d.result["effects"][0]
+            true_row = next((e for e in d.result["effects"] if e["name"] == case.effect), None)
+            rows.append({"effect": case.effect, "seed": seed, "verdict": verdict,
+                         "correct": verdict == case.effect,
+                         "heldout_reduction": top["heldout_reduction"] if d.augmented else 0.0,
+                         "true_effect_reduction": true_row["heldout_reduction"] if true_row
+                         else None,
+                         "parameters": top["parameters"] if d.augmented else {},
+                         "truth": dict(case.truth),
+                         "gap_sigma": d.result["gap"]["significance_sigma"]})
+            found[seed] = (d.augmented, rec)
+            progress(f"gap validate: {case.effect}, seed {seed}: {verdict}"
+                     + (f" ({100 * rows[-1]['heldout_reduction']:.0f} % of the held-out gap)"
+                        if d.augmented else ""))
+        for row in rows[-seeds:]:
+            model, _ = found[row["seed"]]
+            other = row["seed"] % seeds + 1
+            if model is not None and other != row["seed"]:
+                row["cross_run_seed"] = other
+                row["cross_run_reduction"] = gap_reduction(found[other][1], nominal, model)
+    return summarise(rows)
+
+
+def summarise(rows: list[dict]) -> dict:
+    """Confusion matrix, per-effect accuracy and ``top1_accuracy`` of the case rows."""
+    confusion: dict[str, dict[str, int]] = {}
+    for r in rows:
+        line = confusion.setdefault(r["effect"], {})
+        line[r["verdict"]] = line.get(r["verdict"], 0) + 1
+    per_effect = {e: line.get(e, 0) / sum(line.values()) for e, line in confusion.items()}
+    correct = sum(r["correct"] for r in rows)
+    return {"cases": rows, "top1_accuracy": correct / len(rows) if rows else None,
+            "correct": correct, "total": len(rows), "confusion": confusion,
+            "accuracy_by_effect": per_effect}

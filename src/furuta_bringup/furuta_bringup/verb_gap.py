@@ -1,0 +1,186 @@
+"""``furuta gap BAG`` and ``furuta gap validate``: the sim-to-real gap diagnosis."""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from furuta_control.controller import MODE_NAMES
+from furuta_gap.candidates import VOCABULARY
+from furuta_gap.diagnose import diagnose
+from furuta_gap.errors import GapError
+from furuta_sim.plant_params import PLANT_TABLE
+
+from .bagfile import BagError
+from .gap_bag import recording_from_bag
+from .output import CliError, emit, jsonable, progress
+from .plant_config import plant_values
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "gap", help="sim-to-real gap diagnosis of a bag (or: gap validate)",
+        description="Diagnose where a recording departs from the nominal plant model, "
+                    "which effect explains it and how far adding it closes the gap. "
+                    "'furuta gap validate' checks the diagnosis on simulated runs whose "
+                    "effect it is not told.")
+    parser.add_argument("bag", metavar="BAG|validate",
+                        help="a contract bag; the word 'validate' runs the validation "
+                             "(a bag folder of that name: ./validate)")
+    parser.add_argument("--params", action="append", default=[], metavar="FILE",
+                        help="the nominal plant's parameter YAML (furuta_sim section; "
+                             "repeatable, later wins; default: the built-in plant)")
+    parser.add_argument("--out", metavar="DIR", help="where the report, the augmented plant "
+                        "and the re-runs go (default: BAG.gap/)")
+    parser.add_argument("--no-rerun", action="store_true",
+                        help="skip the closed-loop re-run of the recorded scenario")
+    parser.add_argument("--seeds", type=int, default=3, metavar="N",
+                        help="validate: seeds per case (default 3)")
+    parser.add_argument("--no-pairs", action="store_true", help="validate: single effects only")
+    parser.add_argument("--effects", metavar="E1,E2", help="validate: only these cases")
+    parser.add_argument("--work", metavar="DIR", help="validate: folder for the runs' bags "
+                        "(kept; bags already there are reused)")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.bag == "validate":
+        return _validate(args)
+    nominal = plant_values(args.params)
+    try:
+        rec, bag = recording_from_bag(args.bag)
+        diagnosis = diagnose(rec, nominal, mode_names=MODE_NAMES, progress=progress)
+    except (BagError, GapError) as exc:
+        raise CliError(str(exc)) from None
+    result = diagnosis.result
+    out = Path(args.out) if args.out else Path(str(Path(args.bag)) + ".gap")
+    out.mkdir(parents=True, exist_ok=True)
+    result["bag"] = str(args.bag)
+    result["nominal_params"] = [str(p) for p in args.params]
+    if diagnosis.augmented is not None:
+        plant_file = out / "augmented_plant.yaml"
+        plant_file.write_text(_augmented_yaml(diagnosis, result))
+        result["augmented_params"] = str(plant_file)
+        if not args.no_rerun:
+            from .gap_rerun import closed_loop   # starts the graph: rclpy only when asked
+            result["closed_loop"] = closed_loop(
+                bag, {"nominal": nominal, "augmented": diagnosis.augmented}, out, progress)
+    from .gap_report import write_report
+    report = out / "report.html"
+    write_report(diagnosis, rec, report)
+    result["report"] = str(report)
+    (out / "gap.json").write_text(json.dumps(jsonable(result), indent=1))
+    emit(result, args.json, human)
+    return 0
+
+
+def _augmented_yaml(diagnosis, result: dict) -> str:
+    effect = result["effects"][0]
+    lines = [f"# The nominal plant with the effect furuta gap found: {result['verdict']}",
+             f"# in {result.get('bag')}; held-out gap reduction "
+             f"{100 * effect['heldout_reduction']:.0f} %.",
+             "# Fitted: " + ", ".join(f"{k} = {v:.6g}" for k, v in effect["parameters"].items()),
+             "# Use it with: furuta run --params THIS_FILE ..."]
+    return "\n".join(lines) + "\n" + PLANT_TABLE.to_yaml(diagnosis.augmented)
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from .gap_validate import validate
+    if args.seeds < 1:
+        raise CliError("--seeds must be at least 1")
+    only = [e for e in args.effects.split(",") if e] if args.effects else None
+    names = set(VOCABULARY) | {c for c in (only or []) if "+" in c}
+    unknown = [e for e in (only or []) if e not in names]
+    if unknown:
+        raise CliError(f"--effects: unknown {', '.join(unknown)} "
+                       f"(known: {', '.join(VOCABULARY)} and pairs a+b)")
+    work = Path(args.work) if args.work else Path("runs") / (
+        time.strftime("%Y%m%d-%H%M%S") + "-gap-validate")
+    try:
+        result = validate(args.seeds, work, pairs=not args.no_pairs, only=only,
+                          progress=progress)
+    except (BagError, GapError) as exc:
+        raise CliError(str(exc)) from None
+    result["work"] = str(work)
+    emit(result, args.json, human_validate)
+    return 0
+
+
+def human(r: dict) -> str:
+    """The diagnosis, as a control engineer reads it."""
+    d = r["data"]
+    lines = [f"{r['bag']}: {d['usable']} of {d['intervals']} sample intervals usable at "
+             f"{d['sample_period_s'] * 1e3:.1f} ms ({d['missing_samples']} missing samples, "
+             f"{d.get('duplicate_states', 0)} repeated, {d['unknown_command']} without a command)",
+             f"gap: {r['gap']['excess_per_sample']:.2f} noise variances per held-out sample "
+             f"above the floor ({r['gap']['significance_sigma']:.0f} sigma)",
+             "where: " + ", ".join(f"{c['name']} equation {100 * c['share']:.0f} %"
+                                   for c in r["channels"])]
+    for family, bins in r["regimes"].items():
+        top = sorted(bins, key=lambda b: -b["share"])[:3]
+        lines.append(f"  by {family}: " + ", ".join(
+            f"{b['bin']} {100 * b['share']:.0f} % ({b['excess_per_sample']:.1f}/sample)"
+            for b in top))
+    s = r["structure"]
+    for ch in ("arm", "pendulum"):
+        lines.append(f"  {ch} residual: {100 * s[ch]['outside_white_bound']:.0f} % of "
+                     f"autocorrelations outside the white-noise band; command "
+                     f"cross-correlation peaks at lag {s[ch]['command_peak_lag_s'] * 1e3:.0f} ms "
+                     f"({s[ch]['command_peak_value']:+.2f})")
+    lines.append(f"verdict: {r['verdict']}")
+    lines.append(f"{'effect':<44}{'held-out':>9}{'sigma':>9}  parameters")
+    for e in r["effects"][:6]:
+        unc = e.get("uncertainty", {})
+        params = ", ".join(f"{k} {v:.4g}" + (f" +- {unc[k]:.2g}" if unc.get(k) else "")
+                           for k, v in e["parameters"].items())
+        lines.append(f"{e['name']:<44}{100 * e['heldout_reduction']:>8.0f}%"
+                     f"{e['significance_sigma']:>9.1f}  {params}")
+    if "one_step" in r:
+        o = r["one_step"]
+        lines.append(f"one-step residual RMS (pendulum, arm) [u]: {o['rms_before'][0]:.2e}, "
+                     f"{o['rms_before'][1]:.2e} -> {o['rms_after'][0]:.2e}, {o['rms_after'][1]:.2e}")
+    if "multi_step" in r:
+        m = r["multi_step"]
+        text = (f"{m['horizon_s']:.2f} s open-loop prediction RMS (theta, phi) [rad]: "
+                f"{m['rms_before'][0]:.2e}, {m['rms_before'][1]:.2e}")
+        if "rms_after" in m:
+            text += (f" -> {m['rms_after'][0]:.2e}, {m['rms_after'][1]:.2e} "
+                     f"({100 * m['reduction']:.0f} % less mean square error)")
+        lines.append(text)
+    cl = r.get("closed_loop")
+    if cl:
+        if "skipped" in cl:
+            lines.append(f"closed loop: skipped ({cl['skipped']})")
+        else:
+            lines.append(f"closed loop (re-run of the scenario) vs the recording: "
+                         f"{'metric':<34}{'recorded':>10}{'nominal':>10}{'augmented':>10}")
+            for row in cl["metrics"]:
+                vals = [row.get(k) for k in ("recorded", "nominal", "augmented")]
+                lines.append(f"  {row['metric']:<66}" + "".join(
+                    f"{v:>10.4f}" if isinstance(v, (int, float)) else f"{'-':>10}" for v in vals))
+            if cl.get("reduction") is not None:
+                lines.append(f"  summed relative error {cl['relative_error_nominal']:.3f} -> "
+                             f"{cl['relative_error_augmented']:.3f} "
+                             f"({100 * cl['reduction']:.0f} % closer)")
+    if "augmented_params" in r:
+        lines.append(f"augmented plant: {r['augmented_params']} (furuta run --params accepts it)")
+    lines.append(f"report: {r['report']}")
+    return "\n".join(lines)
+
+
+def human_validate(r: dict) -> str:
+    """The validation's cases, confusion matrix and accuracy."""
+    lines = [f"{'case':<40}{'seed':>5}  {'verdict':<40}{'held-out':>9}{'other run':>10}"]
+    for c in r["cases"]:
+        cross = c.get("cross_run_reduction")
+        lines.append(f"{c['effect']:<40}{c['seed']:>5}  {c['verdict']:<40}"
+                     f"{100 * c['heldout_reduction']:>8.0f}%"
+                     + (f"{100 * cross:>9.0f}%" if cross is not None else f"{'-':>10}")
+                     + ("" if c["correct"] else "   <- wrong"))
+    lines.append("confusion (truth: verdict count):")
+    for truth, line in r["confusion"].items():
+        lines.append(f"  {truth}: " + ", ".join(f"{v} {n}" for v, n in line.items()))
+    lines.append(f"top1_accuracy {r['top1_accuracy']:.3f} ({r['correct']} of {r['total']}); "
+                 f"bags in {r['work']}")
+    return "\n".join(lines)
