@@ -192,8 +192,12 @@ class EffectSearch:
             for c in chosen.fit.candidates:
                 rest = tuple(x for x in chosen.fit.candidates if x is not c)
                 base = with_values(chosen.fit.values, {k: self.nominal[k] for k in c.keys})
-                reduced = self.refine(self.sim_score(self.fit(rest, base=base, anchored=rest)),
-                                      rounds=2)
+                # From where the combination left the others, and afresh: two
+                # collinear effects (an offset and a spring's constant part)
+                # can leave the others far from their own best values.
+                reduced = min((self.refine(self.sim_score(self.fit(rest, base=base,
+                                                                   anchored=anchor)), rounds=2)
+                               for anchor in (rest, ())), key=lambda s: s.total)
                 sigma = significance(reduced.weighted, chosen.weighted)
                 share = self.reduction(chosen, reduced.weighted, floor_sd)
                 self.progress(f"gap: {c.name} in {chosen.fit.name}: {sigma:.1f} sigma, "
