@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 import yaml
 
+from bag_writer import write_contract_bag
 from conftest import node_argv
 
 pytestmark = pytest.mark.graph
@@ -84,50 +85,6 @@ def stamp_ns(msg) -> int:
 def listed_files(bag: Path) -> list[str]:
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     return list(info["relative_file_paths"])
-
-
-def write_contract_bag(path: Path, t: np.ndarray, theta: np.ndarray, phi: np.ndarray,
-                       u: np.ndarray | None, *, names=("pendulum", "arm"),
-                       recv_offset_ns: int = 500_000, cmd_delay_ns: int = 2_000_000) -> None:
-    """A bag written by "another program": rosbags' Writer, Jazzy types, MCAP, version 9.
-
-    JointState with the joints in ``names`` order and header stamps ``t``;
-    ``/furuta/command`` with data = [u] only (no stamp echo), received
-    ``cmd_delay_ns`` after the state's stamp. Receive times are on the same
-    clock as the stamps (as a real-time recording on one machine).
-    """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-    store = get_typestore(Stores.ROS2_JAZZY)
-    T = store.types
-    JointState = T["sensor_msgs/msg/JointState"]
-    Header = T["std_msgs/msg/Header"]
-    Time = T["builtin_interfaces/msg/Time"]
-    F64MA = T["std_msgs/msg/Float64MultiArray"]
-    Layout = T["std_msgs/msg/MultiArrayLayout"]
-    theta_dot = np.gradient(theta, t)
-    phi_dot = np.gradient(phi, t)
-    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-    writer.open()
-    c_js = writer.add_connection(JS, "sensor_msgs/msg/JointState", typestore=store)
-    c_cmd = (writer.add_connection(CMD, "std_msgs/msg/Float64MultiArray", typestore=store)
-             if u is not None else None)
-    for k in range(t.size):
-        ns = int(round(t[k] * 1e9))
-        values = {"pendulum": (theta[k], theta_dot[k]), "arm": (phi[k], phi_dot[k])}
-        msg = JointState(
-            header=Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
-                          frame_id=""),
-            name=list(names),
-            position=np.array([values[n][0] for n in names], dtype=np.float64),
-            velocity=np.array([values[n][1] for n in names], dtype=np.float64),
-            effort=np.array([], dtype=np.float64))
-        writer.write(c_js, ns + recv_offset_ns, store.serialize_cdr(msg, msg.__msgtype__))
-        if c_cmd is not None:
-            cmd = F64MA(layout=Layout(dim=[], data_offset=0),
-                        data=np.array([u[k]], dtype=np.float64))
-            writer.write(c_cmd, ns + cmd_delay_ns, store.serialize_cdr(cmd, cmd.__msgtype__))
-    writer.close()
 
 
 # Item 4's synthetic run: 200 Hz, hanging for 2 s, then upright for 10 s with

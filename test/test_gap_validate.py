@@ -5,7 +5,6 @@ seeds 1-3; the ``gap`` scenario on the node graph, recorded as bags) feeds
 every test here. It takes about 8 minutes on this 2-core machine.
 """
 import json
-import os
 import subprocess
 import sys
 

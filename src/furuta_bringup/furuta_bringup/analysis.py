@@ -68,8 +68,11 @@ def signals_from_bag(bag: BagContents) -> tuple[RunSignals, dict]:
     if np.isnan(u).all() and unstamped:  # foreign controller: match by receive time
         recv_t = np.array([r for r, _ in unstamped])
         vals = np.array([v for _, v in unstamped])
+        # The first command received after a state answers it, if it came
+        # before the next state; a lost command stays unknown (NaN).
         idx = np.clip(np.searchsorted(recv_t, t, side="left"), 0, len(vals) - 1)
-        u = vals[idx]
+        deadline = np.append(t[1:], t[-1] + h)
+        u = np.where((recv_t[idx] >= t) & (recv_t[idx] < deadline), vals[idx], np.nan)
 
     layout = topics.CONTROLLER_STATUS_LAYOUT
     status_rows = {}

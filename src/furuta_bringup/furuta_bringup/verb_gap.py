@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from furuta_control.controller import MODE_NAMES
-from furuta_gap.candidates import VOCABULARY
+from furuta_gap.cases import cases
 from furuta_gap.diagnose import diagnose
 from furuta_gap.errors import GapError
 from furuta_sim.plant_params import PLANT_TABLE
@@ -51,8 +51,10 @@ def run(args: argparse.Namespace) -> int:
     try:
         rec, bag = recording_from_bag(args.bag)
         diagnosis = diagnose(rec, nominal, mode_names=MODE_NAMES, progress=progress)
-    except (BagError, GapError) as exc:
+    except BagError as exc:
         raise CliError(str(exc)) from None
+    except GapError as exc:
+        raise CliError(f"{args.bag}: {exc}") from None
     result = diagnosis.result
     out = Path(args.out) if args.out else Path(str(Path(args.bag)) + ".gap")
     out.mkdir(parents=True, exist_ok=True)
@@ -90,11 +92,11 @@ def _validate(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         raise CliError("--seeds must be at least 1")
     only = [e for e in args.effects.split(",") if e] if args.effects else None
-    names = set(VOCABULARY) | {c for c in (only or []) if "+" in c}
+    names = {c.effect for c in cases(pairs=True)}
     unknown = [e for e in (only or []) if e not in names]
     if unknown:
         raise CliError(f"--effects: unknown {', '.join(unknown)} "
-                       f"(known: {', '.join(VOCABULARY)} and pairs a+b)")
+                       f"(known: {', '.join(sorted(names))})")
     work = Path(args.work) if args.work else Path("runs") / (
         time.strftime("%Y%m%d-%H%M%S") + "-gap-validate")
     try:

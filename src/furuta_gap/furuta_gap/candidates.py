@@ -13,6 +13,11 @@ from typing import Callable, Mapping, Sequence
 
 NONE = "none"
 
+#: Largest Stribeck velocity searched, rad/s. Measured Stribeck velocities of
+#: small drives are 1e-3 to 0.1 rad/s; a larger one would let a breakaway
+#: curve flatten into a second Coulomb level and mimic plain Coulomb friction.
+_MAX_STRIBECK = 0.5
+
 
 @dataclass(frozen=True)
 class Candidate:
@@ -82,7 +87,7 @@ CANDIDATES: tuple[Candidate, ...] = (
     Candidate("friction_offset_arm", ("arm_friction.offset",), ((-1.0, 1.0),),
               _one("arm_friction.offset", 0.002, -0.002)),
     Candidate("stiction_arm", ("arm_friction.stiction", "arm_friction.stribeck_velocity"),
-              ((0.0, 1.0), (1e-4, 5.0)), _stiction("arm_friction.")),
+              ((0.0, 1.0), (1e-4, _MAX_STRIBECK)), _stiction("arm_friction.")),
     Candidate("coulomb_pendulum", ("pendulum_friction.coulomb",), ((0.0, 1.0),),
               _one("pendulum_friction.coulomb", 1e-4, 1e-3)),
     Candidate("viscous_pendulum", ("pendulum_friction.viscous",), ((0.0, 1.0),),

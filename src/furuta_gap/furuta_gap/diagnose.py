@@ -49,6 +49,8 @@ from .where import channel_shares, excess, regimes, structure, velocity_curve
 Progress = Callable[[str], None]
 
 _MIN_PART = 100
+#: The plant table's limit on h / substeps, s.
+_MAX_SIMULATED_STEP_S = 0.005
 
 
 @dataclass(frozen=True)
@@ -93,6 +95,7 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
         When the recording is too short or has too few usable intervals.
     """
     iv = usable_intervals(rec)
+    nominal = at_period(nominal, iv.h)
     ctx = make_context(iv, nominal)
     progress(f"gap: one-step residual of the nominal model over {iv.n} intervals")
     residual = one_step(nominal, ctx)
@@ -157,6 +160,18 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     return diagnosis
 
 
+def at_period(values: Mapping, h: float) -> dict:
+    """The plant ``values`` at the recording's sample period ``h`` s.
+
+    A delay in whole samples and the augmented plant file then mean the
+    recording's samples; the substeps grow if the period needs more.
+    """
+    out = dict(values)
+    out["sample_period_s"] = h
+    out["substeps"] = max(int(values["substeps"]), math.ceil(h / _MAX_SIMULATED_STEP_S - 1e-9))
+    return out
+
+
 def _held_out(stamps: np.ndarray, options: Options) -> np.ndarray:
     block = np.floor((stamps - stamps[0]) / options.block_s).astype(int)
     return block % options.holdout_every == options.holdout_every - 1
@@ -218,6 +233,7 @@ def gap_reduction(rec: Recording, nominal: Mapping, values: Mapping) -> float:
     ``rec`` is held out from that fit.
     """
     iv = usable_intervals(rec)
+    nominal, values = at_period(nominal, iv.h), at_period(values, iv.h)
     ctx = make_context(iv, nominal)
     weight = 1.0 / noise_sigma(nominal, ctx)
     before = float(np.sum((one_step(nominal, ctx) * weight) ** 2))
