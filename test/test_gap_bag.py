@@ -31,6 +31,7 @@ import numpy as np
 import pytest
 
 from bag_writer import write_contract_bag
+from furuta_gap.data import DELAY_HISTORY
 
 CMD = "/furuta/command"
 #: 200 Hz: a foreign rig sampling twice as fast as the project's plant.
@@ -204,7 +205,11 @@ def test_a_foreign_bag_gets_the_truth_plants_effect(diagnosed, name):
     assert all(isinstance(r["data"][k], int) for k in CONTRACT_DATA if k != "sample_period_s")
     assert r["data"]["sample_period_s"] == pytest.approx(h, rel=1e-6)
     n = int(round(20.0 / h))
-    assert r["data"]["intervals"] == r["data"]["usable"] == n - 1
+    # Every interval is usable but the first DELAY_HISTORY, which lack the
+    # commands before them (a delayed command would be unknown).
+    assert r["data"]["intervals"] == n - 1
+    assert r["data"]["short_command_history"] == DELAY_HISTORY
+    assert r["data"]["usable"] == n - 1 - DELAY_HISTORY
     assert r["data"]["missing_samples"] == r["data"]["duplicate_states"] == 0
     assert r["bag"] == str(bag)
     assert Path(r["report"]) == folder / "report.html" and Path(r["report"]).is_file()
@@ -269,7 +274,14 @@ def test_missing_and_repeated_samples_are_skipped_and_counted(diagnosed):
     assert d["duplicate_states"] == len(REPEATED) == 12
     assert d["intervals"] == n - 1
     assert d["irregular"] == 11
-    assert d["usable"] == n - 1 - 11
+    # After each gap the next DELAY_HISTORY intervals lack a command slot.
+    present = np.ones(int(round(20.0 / H_FAST)), bool)
+    present[list(DROPPED)] = False
+    grid = np.flatnonzero(present)
+    short = sum(1 for j in range(grid.size - 1) if grid[j + 1] - grid[j] == 1
+                and (grid[j] < DELAY_HISTORY or not present[grid[j] - DELAY_HISTORY:grid[j]].all()))
+    assert d["short_command_history"] == short
+    assert d["usable"] == n - 1 - 11 - short
     assert d["non_finite_state"] == d["unknown_command"] == 0
     assert d["sample_period_s"] == pytest.approx(H_FAST, rel=1e-6)
     assert r["verdict"] == "coulomb_arm", summary(r)
@@ -301,7 +313,8 @@ def bad_inputs(tmp_path_factory, diagnosed):
     # 1.5 s: a bag, readable, but fewer usable intervals than the diagnosis needs.
     brief = root / "brief"
     write_run(brief, run, keep=np.arange(300))
-    cases["brief"] = (brief, ["only 299 usable sample intervals", "at least 300"])
+    cases["brief"] = (brief, [f"only {299 - DELAY_HISTORY} usable sample intervals",
+                              "at least 300"])
     truncated = root / "truncated"
     write_run(truncated, run)
     (mcap_file,) = list(truncated.glob("*.mcap"))

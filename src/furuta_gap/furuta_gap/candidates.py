@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
+from .data import DELAY_HISTORY
+
 NONE = "none"
 
 #: Largest Stribeck velocity searched, rad/s. Measured Stribeck velocities of
@@ -95,8 +97,8 @@ CANDIDATES: tuple[Candidate, ...] = (
     Candidate("input_deadzone", ("actuator.deadzone",), ((0.0, 1.0),), _deadzone),
     Candidate("input_gain", ("actuator.gain",), ((0.1, 10.0),),
               _one("actuator.gain", 0.9, 1.1)),
-    Candidate("input_delay", ("actuator.delay_samples",), ((0, 20),), _one("actuator.delay_samples"),
-              integer=True),
+    Candidate("input_delay", ("actuator.delay_samples",), ((0, DELAY_HISTORY),),
+              _one("actuator.delay_samples"), integer=True),
     Candidate("sensor_offset_pendulum", ("sensor.offset_theta",), ((-0.3, 0.3),), _sensor),
     Candidate("spring_arm", ("spring.stiffness", "spring.neutral"), ((-1.0, 1.0), (-100.0, 100.0)),
               _spring),

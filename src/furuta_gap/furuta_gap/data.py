@@ -61,29 +61,59 @@ class Recording:
         return float(np.median(np.diff(self.t)))
 
 
+#: Commands an interval needs known before it (the longest input delay the
+#: diagnosis considers, in samples): a delayed command is looked up by time.
+DELAY_HISTORY = 6
+
+
 @dataclass(frozen=True)
 class Intervals:
-    """The usable sample intervals of a recording (index k: from sample k to k+1)."""
+    """The usable sample intervals of a recording (index k: from sample k to k+1).
+
+    ``grid`` places every sample on the regular time grid of period ``h``
+    (missing samples leave holes) and ``u_grid`` holds the commands on that
+    grid (NaN where unknown), so the command sent d samples before an
+    interval is ``u_grid[grid[k] - d]`` even across a missing sample.
+    """
 
     recording: Recording
     k: np.ndarray              # start sample of each usable interval
     h: float                   # sample period, s
     counts: dict               # why intervals were skipped
+    grid: np.ndarray           # grid index of every sample
+    u_grid: np.ndarray         # command per grid slot, NaN unknown
 
     @property
     def n(self) -> int:
         """Number of usable intervals."""
         return int(self.k.size)
 
+    def history(self, rows: np.ndarray, delay: int) -> np.ndarray:
+        """Commands sent 1..``delay`` samples before the intervals ``rows``, oldest first."""
+        g = self.grid[self.k[rows]]
+        return self.u_grid[g[:, None] - np.arange(delay, 0, -1)[None, :]]
 
-def usable_intervals(rec: Recording) -> Intervals:
-    """The intervals of ``rec`` the analysis can use, with the reasons for the others."""
+
+def usable_intervals(rec: Recording, history: int = DELAY_HISTORY) -> Intervals:
+    """The intervals of ``rec`` the analysis can use, with the reasons for the others.
+
+    Besides regular, finite and commanded, an interval needs the ``history``
+    commands before it known (else a delayed command would be guessed).
+    """
     h = rec.sample_period
     dt = np.diff(rec.t)
     regular = np.abs(dt - h) <= _PERIOD_TOLERANCE * h
     finite = np.isfinite(rec.x).all(axis=1)
     known_u = np.isfinite(rec.u[:-1])
-    ok = regular & finite[:-1] & finite[1:] & known_u
+    grid = np.round((rec.t - rec.t[0]) / h).astype(int)
+    u_grid = np.full(int(grid[-1]) + 1 + history, np.nan)
+    u_grid[grid + history] = rec.u
+    grid = grid + history          # slots before the first sample are unknown
+    window = np.ones(history + 1)
+    known_slots = np.convolve(np.isfinite(u_grid).astype(float), window)[:u_grid.size]
+    known_before = known_slots[grid[:-1]] >= history + 1   # slots g-history..g all known
+    base = regular & finite[:-1] & finite[1:] & known_u
+    ok = base & known_before
     counts = {
         "intervals": int(dt.size),
         "usable": int(ok.sum()),
@@ -91,8 +121,9 @@ def usable_intervals(rec: Recording) -> Intervals:
         "missing_samples": int(np.sum(np.maximum(np.round(dt / h) - 1, 0))),
         "non_finite_state": int((regular & ~(finite[:-1] & finite[1:])).sum()),
         "unknown_command": int((regular & finite[:-1] & finite[1:] & ~known_u).sum()),
+        "short_command_history": int((base & ~known_before).sum()),
     }
     if counts["usable"] < MIN_INTERVALS:
         raise GapError(f"only {counts['usable']} usable sample intervals (of {dt.size}); "
                        f"the diagnosis needs at least {MIN_INTERVALS}")
-    return Intervals(rec, np.flatnonzero(ok), h, counts)
+    return Intervals(rec, np.flatnonzero(ok), h, counts, grid, u_grid)

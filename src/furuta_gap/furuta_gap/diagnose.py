@@ -38,7 +38,7 @@ from typing import Callable, Mapping, Optional
 import numpy as np
 
 from .candidates import NONE
-from .data import Recording, usable_intervals
+from .data import DELAY_HISTORY, Recording, usable_intervals
 from .errors import GapError
 from .fit import Fit
 from .model import (Context, joint_forces, make_context, multi_step_error, noise_sigma,
@@ -94,7 +94,7 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     GapError
         When the recording is too short or has too few usable intervals.
     """
-    iv = usable_intervals(rec)
+    iv = usable_intervals(rec, max(DELAY_HISTORY, int(nominal["actuator.delay_samples"])))
     nominal = at_period(nominal, iv.h)
     ctx = make_context(iv, nominal)
     progress(f"gap: one-step residual of the nominal model over {iv.n} intervals")
@@ -232,7 +232,8 @@ def gap_reduction(rec: Recording, nominal: Mapping, values: Mapping) -> float:
     For scoring a model found on another run: every usable interval of
     ``rec`` is held out from that fit.
     """
-    iv = usable_intervals(rec)
+    iv = usable_intervals(rec, max(DELAY_HISTORY, int(nominal["actuator.delay_samples"]),
+                                   int(values["actuator.delay_samples"])))
     nominal, values = at_period(nominal, iv.h), at_period(values, iv.h)
     ctx = make_context(iv, nominal)
     weight = 1.0 / noise_sigma(nominal, ctx)

@@ -52,7 +52,7 @@ class Context:
     theta: np.ndarray        # measured theta at the interval start, rad
     phi_mid: np.ndarray      # interval-mean measured phi, rad
     velocity: np.ndarray     # (m, 2) interval-mean measured (theta_dot, phi_dot), rad/s
-    u_history: np.ndarray    # every sample's command, NaN replaced by 0, u
+    u_history: np.ndarray    # every sample's command (NaN unknown), u
     stuck: np.ndarray        # (m, 2) bool: velocity near zero for (pendulum, arm)
 
     @property
@@ -62,17 +62,15 @@ class Context:
     def subset(self, rows: np.ndarray) -> "Context":
         """The same quantities for the intervals selected by ``rows`` (a mask or indices)."""
         iv = self.intervals
-        return Context(Intervals(iv.recording, iv.k[rows], iv.h, iv.counts), self.theta[rows],
+        return Context(Intervals(iv.recording, iv.k[rows], iv.h, iv.counts, iv.grid, iv.u_grid),
+                       self.theta[rows],
                        self.phi_mid[rows], self.velocity[rows], self.u_history,
                        self.stuck[rows])
 
     def command(self, delay_samples: int) -> np.ndarray:
-        """The command sent ``delay_samples`` before each interval, u (0 before the start)."""
-        idx = self.k - delay_samples
-        out = np.zeros(idx.size)
-        ok = idx >= 0
-        out[ok] = self.u_history[idx[ok]]
-        return out
+        """The command sent ``delay_samples`` before each interval, u (by time, not index)."""
+        iv = self.intervals
+        return iv.u_grid[iv.grid[self.k] - delay_samples]
 
 
 def make_context(iv: Intervals, nominal: Mapping) -> Context:
@@ -82,7 +80,7 @@ def make_context(iv: Intervals, nominal: Mapping) -> Context:
     sigma_v = np.array([nominal["noise.theta_dot"], nominal["noise.phi_dot"]]) / math.sqrt(2.0)
     threshold = np.maximum(_STUCK_SIGMAS * sigma_v, 1e-4)
     return Context(iv, x[k, 0], 0.5 * (x[k, 2] + x[k + 1, 2]), velocity,
-                   np.nan_to_num(iv.recording.u, nan=0.0), np.abs(velocity) < threshold)
+                   iv.recording.u, np.abs(velocity) < threshold)
 
 
 def plant_values(values: Mapping, h: float) -> dict:
@@ -108,10 +106,11 @@ def one_step(values: Mapping, ctx: Context, select: np.ndarray | None = None) ->
     delay = plant.effects.actuator.delay_samples
     x = iv.recording.x - offsets
     u = ctx.u_history
+    pending = iv.history(rows, delay) if delay else None
     predicted = np.empty((rows.size, 2))
     for j, row in enumerate(rows):
         k = int(iv.k[row])
-        plant.reset(x[k], pending=u[max(0, k - delay):k] if delay else ())
+        plant.reset(x[k], pending=pending[j] if delay else ())
         plant.step(float(u[k]))
         state = plant.state
         predicted[j, 0] = state[1]
@@ -227,10 +226,11 @@ def multi_step_error(values: Mapping, ctx: Context, starts: np.ndarray,
     x_meas = iv.recording.x
     x = x_meas - offsets
     u = ctx.u_history
+    pending = iv.history(starts, delay) if delay else None
     out = np.empty((starts.size, horizon, 2))
     for w, row in enumerate(starts):
         k0 = int(iv.k[row])
-        plant.reset(x[k0], pending=u[max(0, k0 - delay):k0] if delay else ())
+        plant.reset(x[k0], pending=pending[w] if delay else ())
         for j in range(horizon):
             plant.step(float(u[k0 + j]))
             th, _, ph, _ = plant.state

@@ -56,18 +56,26 @@ def significance(before: np.ndarray, after: np.ndarray) -> float:
     If ``before`` is unit white noise that the effect does not explain, it is
     standard normal whatever the effect, so a fitted effect cannot pass by
     having parameters; a real one scores in the tens or hundreds. It is
-    divided by the square root of ``before``'s variance inflation
-    (:func:`furuta_gap.stats.variance_inflation`), which is about 1 for white
-    noise.
+    divided by the square root of the smaller variance inflation
+    (:func:`furuta_gap.stats.variance_inflation`) of ``before`` and
+    ``after``, which is about 1 for white noise.
     """
     c = (before - after).ravel()
     norm = math.sqrt(float(c @ c))
     if norm == 0.0:
         return 0.0
-    # A residual that is not white (what an effect leaves when it is fitted
-    # to the wrong cause) makes sums of it vary more: count that in.
-    inflation = max(variance_inflation(before[:, 0]), variance_inflation(before[:, 1]))
+    # A residual that is not white (what an effect fitted to the wrong cause
+    # leaves behind) makes sums of it vary more: count that in. The noise is
+    # ``before`` if the effect explains nothing and ``after`` if it explains
+    # all; the smaller inflation of the two is the one of the noise in either
+    # case, and only a residual coloured both with and without the effect
+    # (mimicry of another cause) is discounted.
+    inflation = min(_inflation(before), _inflation(after))
     return float(before.ravel() @ c) / (norm * math.sqrt(inflation))
+
+
+def _inflation(weighted: np.ndarray) -> float:
+    return max(variance_inflation(weighted[:, 0]), variance_inflation(weighted[:, 1]))
 
 
 class EffectSearch:
