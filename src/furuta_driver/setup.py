@@ -18,7 +18,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            
+            'furuta_driver_node = furuta_driver.driver_node:main',
+            'furuta_device_emulator = furuta_driver.emulator:main',
         ],
     },
 )

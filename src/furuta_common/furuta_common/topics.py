@@ -66,3 +66,12 @@ FRICTION_ESTIMATE_LAYOUT = ("model", "coulomb", "viscous", "offset", "var_coulom
 #: std_msgs/Float64MultiArray: the recorder's progress, RECORDER_STATUS_LAYOUT.
 RECORDER_STATUS = "/furuta/recorder/status"
 RECORDER_STATUS_LAYOUT = ("messages", "joint_states")
+
+#: std_msgs/Float64MultiArray, one per device sample, from the hardware
+#: driver: what went to the motor (DRIVER_OUTPUT_LAYOUT).
+DRIVER_OUTPUT = "/furuta/driver/output"
+#: u_sent: the command sent to the device for this sample, u; device_applied:
+#: what the device reports it drives, u; reason: 0 the controller's command,
+#: 1 inactive, 2 command watchdog, 3 latched (arm limit or emergency stop),
+#: 4 a non-finite command; limited: 1 if the command limit clipped it.
+DRIVER_OUTPUT_LAYOUT = ("u_sent", "device_applied", "reason", "limited")

@@ -1,0 +1,340 @@
+"""The hardware driver node: the rig on the graph, safely (a lifecycle node).
+
+Lifecycle: *configure* opens the device and handshakes; *activate* starts
+publishing the state and driving the motor; *deactivate* sends zero at
+once and keeps it there; *cleanup* closes the device. The motor is driven
+only while active.
+
+A reader thread takes the device's samples as they come (the device sets the
+rate), publishes each as ``/furuta/joint_states`` (stamped on arrival) and
+answers it with the output: the newest ``/furuta/command`` if the node is
+active, nothing is latched and the command is fresh (the watchdog,
+``command_timeout_s``), clipped to ``command_limit`` (which parameters can
+lower but never raise above the read-only ``hardware_max_command``); zero
+otherwise. A command is also sent the moment it arrives, so the loop adds no
+sample of delay. A non-finite command gives zero and never reaches the wire.
+
+Latches (zero output until ``~/reset``): the arm beyond ``arm_angle_limit``
+and ``~/emergency_stop``. ``~/calibrate`` (inactive only) averages
+``calibration_s`` of samples of the pendulum hanging still and sets the
+offsets. A device that sends nothing for ``device_timeout_s`` is reported
+on ``/diagnostics``, gets zero output, and is reconnected every
+``reconnect_period_s``; corrupt frames are counted and dropped.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Optional
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from furuta_common import msgs, topics
+from furuta_common.node_main import run_node
+from furuta_common.qos import CONTROL_QOS, STATUS_QOS
+from furuta_common.ros_params import NodeParameters
+
+from .calibration import CalibrationError, StateEstimator, hanging_offsets
+from .driver_params import DRIVER_TABLE, calibration_from_values
+from .link import DeviceLink, Sample
+from .transport import TRANSPORTS, TransportError
+
+REASON_COMMAND, REASON_INACTIVE, REASON_WATCHDOG, REASON_LATCHED, REASON_NAN = range(5)
+
+
+class DriverNode(LifecycleNode):
+    """The rig's driver (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("furuta_driver")
+        self._lock = threading.Lock()
+        self.params = NodeParameters(self, DRIVER_TABLE, prepare=self._prepare,
+                                     apply=self._apply)
+        self.estimator: StateEstimator = self.params.derived
+        self._link: Optional[DeviceLink] = None
+        self._thread: Optional[threading.Thread] = None
+        self._stop = threading.Event()
+        self._active = False
+        self._latched: Optional[str] = None
+        self._command: tuple[float, float] = (0.0, -math.inf)   # (u, monotonic receipt)
+        self._last_sample = -math.inf
+        self._silent = False
+        self._status = "unconfigured"
+        self._stats = {"watchdog_zeros": 0, "nan_commands": 0, "reconnects": 0,
+                       "limited": 0}
+        self._calibration: Optional[list] = None
+        self._state_pub = None
+        # Output and diagnostics are plain publishers: they report in every state.
+        self._output_pub = self.create_publisher(Float64MultiArray, topics.DRIVER_OUTPUT,
+                                                 STATUS_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(Float64MultiArray, topics.COMMAND, self._on_command,
+                                 CONTROL_QOS)
+        self.create_service(Trigger, "~/emergency_stop", self._on_estop)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/calibrate", self._on_calibrate)
+        self._diag_timer = self.create_timer(self.params["diagnostics_period_s"],
+                                             self._publish_diagnostics)
+
+    # ------------------------------------------------------------ parameters
+    def _prepare(self, values: dict) -> StateEstimator:
+        return StateEstimator(calibration_from_values(values), values["velocity_cutoff_hz"])
+
+    def _apply(self, estimator: StateEstimator, changed: set) -> None:
+        with self._lock:
+            self.estimator = estimator
+
+    # ------------------------------------------------------------- lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        p = self.params
+        if not p["device"]:
+            self.get_logger().error("configure: no device (parameter 'device')")
+            return TransitionCallbackReturn.FAILURE
+        self._link = DeviceLink(TRANSPORTS[p["transport"]](p["device"], p["baud"]),
+                                p["sample_period_s"])
+        try:
+            info = self._link.connect(p["handshake_timeout_s"])
+        except TransportError as exc:
+            self.get_logger().error(f"configure: {exc}")
+            self._link = None
+            return TransitionCallbackReturn.FAILURE
+        self.get_logger().info(f"device {p['device']}: id 0x{info.device_id:04x}, protocol "
+                               f"{info.version}, {info.period_s * 1e3:.1f} ms")
+        # Best effort, depth 10: the state is the control loop's input, a late
+        # sample is worth less than the next one (as the simulated plant).
+        self._state_pub = self.create_lifecycle_publisher(JointState, topics.JOINT_STATES,
+                                                          CONTROL_QOS)
+        self._stop.clear()
+        self._last_sample = time.monotonic()
+        self._thread = threading.Thread(target=self._read_loop, name="device", daemon=True)
+        self._thread.start()
+        self._status = "configured"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        with self._lock:
+            self._active = True
+            self._command = (0.0, -math.inf)     # no stale command from before
+        self.estimator.reset()
+        self._status = "active"
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        with self._lock:
+            self._active = False
+        self._send_zero()
+        self._status = "inactive"
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._shutdown_device()
+        if self._state_pub is not None:
+            self.destroy_lifecycle_publisher(self._state_pub)
+            self._state_pub = None
+        self._status = "unconfigured"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        with self._lock:
+            self._active = False
+        self._shutdown_device()
+        return TransitionCallbackReturn.SUCCESS
+
+    def destroy_node(self) -> None:
+        with self._lock:
+            self._active = False
+        self._shutdown_device()
+        super().destroy_node()
+
+    def _shutdown_device(self) -> None:
+        self._send_zero()
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self._link is not None:
+            self._link.close()
+            self._link = None
+
+    # --------------------------------------------------------------- output
+    def _output(self, now: float) -> tuple[float, int, bool]:
+        """(u to send, reason, limited) for now; call with the lock held."""
+        u, received = self._command
+        if not self._active:
+            return 0.0, REASON_INACTIVE, False
+        if self._latched:
+            return 0.0, REASON_LATCHED, False
+        if now - received > self.params["command_timeout_s"]:
+            return 0.0, REASON_WATCHDOG, False
+        if not math.isfinite(u):
+            return 0.0, REASON_NAN, False
+        limit = min(self.params["command_limit"], self.params["hardware_max_command"])
+        clipped = min(max(u, -limit), limit)
+        return clipped, REASON_COMMAND, clipped != u
+
+    def _send(self, now: float, applied_raw: float = math.nan) -> None:
+        with self._lock:
+            u, reason, limited = self._output(now)
+            link, calib = self._link, self.estimator.calibration
+        if link is None:
+            return
+        try:
+            link.send_output(calib.output_raw(u), enable=reason == REASON_COMMAND)
+        except TransportError as exc:
+            self.get_logger().warning(f"sending the output: {exc}", throttle_duration_sec=1.0)
+            return
+        if reason == REASON_WATCHDOG:
+            self._stats["watchdog_zeros"] += 1
+        self._stats["limited"] += int(limited)
+        applied = calib.output_u(applied_raw) if math.isfinite(applied_raw) else math.nan
+        self._output_pub.publish(msgs.float_array([u, applied, float(reason), float(limited)]))
+
+    def _send_zero(self) -> None:
+        link = self._link
+        if link is not None and link.transport.is_open:
+            try:
+                link.send_output(0.0, enable=False)
+            except TransportError:
+                pass
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        u = float(msg.data[0]) if len(msg.data) else math.nan
+        if not math.isfinite(u):
+            self._stats["nan_commands"] += 1
+        now = time.monotonic()
+        with self._lock:
+            self._command = (u, now)
+        if self._active and self._link is not None and not self._silent:
+            self._send(now)
+
+    # ---------------------------------------------------------------- device
+    def _read_loop(self) -> None:
+        p = self.params
+        while not self._stop.is_set():
+            link = self._link
+            if link is None:
+                return
+            if not link.transport.is_open:
+                if self._stop.wait(p["reconnect_period_s"]):
+                    return
+                try:
+                    link.connect(p["handshake_timeout_s"])
+                    self._stats["reconnects"] += 1
+                    self._last_sample = time.monotonic()
+                    self._silent = False
+                    self.estimator.reset()
+                    self.get_logger().info("device reconnected")
+                except TransportError as exc:
+                    self.get_logger().warning(f"reconnecting: {exc}", throttle_duration_sec=5.0)
+                continue
+            try:
+                for sample in link.samples(0.005):
+                    self._on_sample(sample)
+            except TransportError as exc:
+                self.get_logger().error(f"device: {exc}")
+                link.close()
+                continue
+            if time.monotonic() - self._last_sample > p["device_timeout_s"]:
+                if not self._silent:
+                    self.get_logger().error(f"device silent for {p['device_timeout_s']} s: "
+                                            "output zero, reconnecting")
+                self._silent = True
+                self._send_zero()
+                link.close()
+
+    def _on_sample(self, sample: Sample) -> None:
+        self._last_sample = sample.received
+        self._silent = False
+        if self._calibration is not None:
+            self._calibration.append(sample.raw)
+        stamp = self.get_clock().now().nanoseconds
+        with self._lock:
+            estimator = self.estimator
+        x = estimator.state(stamp * 1e-9, sample.raw)
+        if not all(math.isfinite(v) for v in x):
+            self._link.counts.invalid_samples += 1
+            return
+        if abs(x[2]) > self.params["arm_angle_limit"] and not self._latched:
+            self._latched = f"arm angle {x[2]:.2f} rad beyond {self.params['arm_angle_limit']}"
+            self.get_logger().error(f"latched: {self._latched}")
+        if self._active and self._state_pub is not None:
+            self._state_pub.publish(msgs.joint_state(stamp, x))
+        self._send(sample.received, sample.applied_raw)
+
+    # -------------------------------------------------------------- services
+    def _on_estop(self, request, response):
+        self._latched = "emergency stop"
+        self._send_zero()
+        self.get_logger().error("emergency stop: output latched to zero")
+        response.success, response.message = True, "output latched to zero until ~/reset"
+        return response
+
+    def _on_reset(self, request, response):
+        was, self._latched = self._latched, None
+        with self._lock:
+            self._command = (0.0, -math.inf)
+        response.success = True
+        response.message = f"cleared: {was}" if was else "nothing was latched"
+        return response
+
+    def _on_calibrate(self, request, response):
+        if self._active or self._link is None:
+            response.success = False
+            response.message = "calibrate only when configured and inactive (motor off)"
+            return response
+        self._calibration = []
+        time.sleep(self.params["calibration_s"])
+        raw, self._calibration = np.array(self._calibration), None
+        try:
+            offsets = hanging_offsets(self.estimator.calibration, raw)
+        except CalibrationError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        result = self.set_parameters([Parameter("calibration.offset",
+                                                Parameter.Type.DOUBLE_ARRAY, list(offsets))])
+        response.success = result[0].successful
+        response.message = (f"offsets {', '.join(f'{v:.6g}' for v in offsets)} from "
+                            f"{len(raw)} samples" if response.success else result[0].reason)
+        return response
+
+    # ----------------------------------------------------------- diagnostics
+    def _publish_diagnostics(self) -> None:
+        link = self._link
+        now = time.monotonic()
+        status = DiagnosticStatus(name="furuta_driver: device",
+                                  hardware_id=self.params["device"] or "none")
+        if link is None:
+            status.level, status.message = DiagnosticStatus.WARN, "not configured"
+        elif self._silent or not link.transport.is_open:
+            status.level, status.message = DiagnosticStatus.ERROR, "device silent or unplugged"
+        elif self._latched:
+            status.level, status.message = DiagnosticStatus.WARN, f"latched: {self._latched}"
+        else:
+            status.level, status.message = DiagnosticStatus.OK, self._status
+        values = dict(self._stats)
+        values["state"] = self._status
+        values["latched"] = self._latched or ""
+        values["last_sample_age_s"] = f"{now - self._last_sample:.3f}"
+        values["command_age_s"] = f"{now - self._command[1]:.3f}"
+        if link is not None:
+            values.update(vars(link.decoder.counts))
+            values.update(vars(link.counts))
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
+
+
+def main(args=None) -> int:
+    return run_node(DriverNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
