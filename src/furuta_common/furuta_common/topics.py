@@ -67,8 +67,10 @@ FRICTION_ESTIMATE_LAYOUT = ("model", "coulomb", "viscous", "offset", "var_coulom
 RECORDER_STATUS = "/furuta/recorder/status"
 RECORDER_STATUS_LAYOUT = ("messages", "joint_states")
 
-#: std_msgs/Float64MultiArray, one per device sample, from the hardware
-#: driver: what went to the motor (DRIVER_OUTPUT_LAYOUT).
+#: std_msgs/Float64MultiArray from the hardware driver, one per output it
+#: sends: per device sample (device_applied: what the device reports it
+#: drives), per command sent on arrival and per zero sent on deactivate, stop
+#: or silence (device_applied NaN: not known yet). DRIVER_OUTPUT_LAYOUT.
 DRIVER_OUTPUT = "/furuta/driver/output"
 #: u_sent: the command sent to the device for this sample, u; device_applied:
 #: what the device reports it drives, u; reason: 0 the controller's command,

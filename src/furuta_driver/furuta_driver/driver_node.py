@@ -180,29 +180,46 @@ class DriverNode(LifecycleNode):
         return clipped, REASON_COMMAND, clipped != u
 
     def _send(self, now: float, applied_raw: float = math.nan) -> None:
+        # Decided and written under one lock: a deactivate or an emergency stop
+        # cannot be overtaken by an output decided before it.
         with self._lock:
             u, reason, limited = self._output(now)
             link, calib = self._link, self.estimator.calibration
-        if link is None:
-            return
-        try:
-            link.send_output(calib.output_raw(u), enable=reason == REASON_COMMAND)
-        except TransportError as exc:
-            self.get_logger().warning(f"sending the output: {exc}", throttle_duration_sec=1.0)
-            return
+            if link is None:
+                return
+            try:
+                link.send_output(calib.output_raw(u), enable=reason == REASON_COMMAND)
+            except TransportError as exc:
+                self.get_logger().warning(f"sending the output: {exc}",
+                                          throttle_duration_sec=1.0)
+                return
         if reason == REASON_WATCHDOG:
             self._stats["watchdog_zeros"] += 1
         self._stats["limited"] += int(limited)
         applied = calib.output_u(applied_raw) if math.isfinite(applied_raw) else math.nan
-        self._output_pub.publish(msgs.float_array([u, applied, float(reason), float(limited)]))
+        self._publish(self._output_pub,
+                      msgs.float_array([u, applied, float(reason), float(limited)]))
 
-    def _send_zero(self) -> None:
-        link = self._link
-        if link is not None and link.transport.is_open:
+    def _send_zero(self, reason: int = REASON_INACTIVE) -> None:
+        with self._lock:
+            link = self._link
+            if link is None or not link.transport.is_open:
+                return
             try:
                 link.send_output(0.0, enable=False)
             except TransportError:
-                pass
+                return
+        self._publish(self._output_pub, msgs.float_array([0.0, math.nan, float(reason), 0.0]))
+
+    def _publish(self, publisher, msg) -> None:
+        """Publish unless the context is going down (SIGINT/SIGTERM races the device thread)."""
+        if not self.context.ok():
+            return
+        try:
+            publisher.publish(msg)
+        except Exception:
+            if self.context.ok():
+                raise
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         u = float(msg.data[0]) if len(msg.data) else math.nan
@@ -217,7 +234,7 @@ class DriverNode(LifecycleNode):
     # ---------------------------------------------------------------- device
     def _read_loop(self) -> None:
         p = self.params
-        while not self._stop.is_set():
+        while not self._stop.is_set() and self.context.ok():
             link = self._link
             if link is None:
                 return
@@ -226,11 +243,11 @@ class DriverNode(LifecycleNode):
                     return
                 try:
                     link.connect(p["handshake_timeout_s"])
+                    # Connected is not recovered: _silent clears with the first sample.
                     self._stats["reconnects"] += 1
                     self._last_sample = time.monotonic()
-                    self._silent = False
                     self.estimator.reset()
-                    self.get_logger().info("device reconnected")
+                    self.get_logger().info("device answered the handshake again")
                 except TransportError as exc:
                     self.get_logger().warning(f"reconnecting: {exc}", throttle_duration_sec=5.0)
                 continue
@@ -241,12 +258,20 @@ class DriverNode(LifecycleNode):
                 self.get_logger().error(f"device: {exc}")
                 link.close()
                 continue
+            except Exception as exc:      # never let the device thread die silently
+                if not self.context.ok():
+                    return
+                self.get_logger().error(f"device thread: {type(exc).__name__}: {exc}; "
+                                        "reconnecting")
+                self._send_zero(REASON_LATCHED)
+                link.close()
+                continue
             if time.monotonic() - self._last_sample > p["device_timeout_s"]:
                 if not self._silent:
                     self.get_logger().error(f"device silent for {p['device_timeout_s']} s: "
                                             "output zero, reconnecting")
                 self._silent = True
-                self._send_zero()
+                self._send_zero(REASON_WATCHDOG)
                 link.close()
 
     def _on_sample(self, sample: Sample) -> None:
@@ -265,13 +290,13 @@ class DriverNode(LifecycleNode):
             self._latched = f"arm angle {x[2]:.2f} rad beyond {self.params['arm_angle_limit']}"
             self.get_logger().error(f"latched: {self._latched}")
         if self._active and self._state_pub is not None:
-            self._state_pub.publish(msgs.joint_state(stamp, x))
+            self._publish(self._state_pub, msgs.joint_state(stamp, x))
         self._send(sample.received, sample.applied_raw)
 
     # -------------------------------------------------------------- services
     def _on_estop(self, request, response):
         self._latched = "emergency stop"
-        self._send_zero()
+        self._send_zero(REASON_LATCHED)
         self.get_logger().error("emergency stop: output latched to zero")
         response.success, response.message = True, "output latched to zero until ~/reset"
         return response
@@ -329,7 +354,7 @@ class DriverNode(LifecycleNode):
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(array)
+        self._publish(self._diag_pub, array)
 
 
 def main(args=None) -> int:

@@ -70,6 +70,7 @@ class Emulator:
         self.enabled = False
         self.last_command = -math.inf
         self.running = True
+        self._start = time.monotonic()
 
     # ------------------------------------------------------------- protocol
     def _send(self, data: bytes) -> None:
@@ -87,6 +88,8 @@ class Emulator:
             data = os.read(self.fd, 4096)
         except (BlockingIOError, OSError):
             return
+        if self._silent(now - self._start):
+            return                  # unplugged: nothing is read or answered
         for frame in self.decoder.feed(data):
             try:
                 fields = frame.fields()
@@ -136,7 +139,7 @@ class Emulator:
 
     def run(self) -> None:
         """Real time at the plant's period until stopped (SIGINT or SIGTERM)."""
-        start = time.monotonic()
+        start = self._start = time.monotonic()
         next_tick = start + self.h
         while self.running:
             now = time.monotonic()

@@ -86,7 +86,10 @@ class DeviceLink:
                 for frame in self.decoder.feed(self.transport.read(0.02)):
                     if frame.type != P.HELLO_ACK:
                         continue
-                    version, period_us, device_id, limit = frame.fields()
+                    try:
+                        version, period_us, device_id, limit = frame.fields()
+                    except P.ProtocolError:
+                        continue
                     if version != P.PROTOCOL_VERSION:
                         self.close()
                         raise HandshakeError(f"device speaks protocol {version}, the driver "
@@ -122,7 +125,11 @@ class DeviceLink:
             if frame.type != P.SAMPLE:
                 self.counts.unexpected_frames += 1
                 continue
-            device_time, *rest = frame.fields()
+            try:
+                device_time, *rest = frame.fields()
+            except P.ProtocolError:         # a valid frame of the wrong size: not a sample
+                self.counts.invalid_samples += 1
+                continue
             raw, applied, flags = tuple(rest[:6]), rest[6], rest[7]
             if self._last_sample_seq is not None:
                 gap = (frame.seq - self._last_sample_seq - 1) & 0xFFFF

@@ -1,0 +1,53 @@
+"""``furuta run --plant driver``: the whole graph against the driver and the device emulator."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.graph
+
+
+def _furuta(*args, env, timeout=300):
+    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, env=env)
+
+
+@pytest.mark.timeout(400)
+def test_swing_up_and_balance_through_the_driver_and_the_emulator(ros_domain, tmp_path):
+    """As on the simulated plant: caught, then |theta| small for the whole balance phase;
+    the bag says it came from the driver and holds what went to the motor."""
+    from furuta_common.processes import ros_environment
+    from furuta_bringup.analysis import signals_from_bag
+    from furuta_bringup.bagfile import read_bag
+    env = ros_environment(ros_domain)
+    bag = tmp_path / "driver_run"
+    out = _furuta("run", "--plant", "driver", "--scenario", "balance", "--bag", bag, "--json",
+                  env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run = json.loads(out.stdout)
+    print(f"\ncaught at {run['catch_time_s']} s; phases "
+          + ", ".join(f"{p['name']}: theta_rms {p['theta_rms']:.4f}, phi_rms {p['phi_rms']:.4f}"
+                      for p in run["phases"]))
+    assert run["plant"] == "driver" and run["clock"] == "realtime"
+    assert run["catch_time_s"] is not None and run["catch_time_s"] < 8.0
+    balance = next(p for p in run["phases"] if p["name"] == "balance")
+    assert balance["theta_rms"] < 0.02
+    contents = read_bag(bag)
+    assert contents.custom_data["plant"] == "driver"
+    assert contents.counts.get("/furuta/driver/output", 0) > 3000
+    signals, facts = signals_from_bag(contents)
+    after = signals.t > run["catch_time_s"] + 0.5
+    assert abs(signals.theta[after]).max() < 0.05
+    assert facts["sample_period_s"] == pytest.approx(0.01, rel=0.05)
+
+
+def test_driver_runs_refuse_lockstep_and_devices_need_the_driver(tmp_path):
+    """One-line refusals: a rig has no lockstep; --device is for the driver."""
+    for args, reason in ((("--plant", "driver", "--lockstep"), "real time"),
+                         (("--device", "/dev/ttyUSB0"), "--plant driver")):
+        out = _furuta("run", "--scenario", "balance", "--bag", tmp_path / "x", *args,
+                      env=None, timeout=60)
+        assert out.returncode == 1
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and reason in lines[0], out.stderr
