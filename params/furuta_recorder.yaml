@@ -7,6 +7,6 @@
 furuta_recorder:
   ros__parameters:
     bag_path: ''
-    topics: /furuta/joint_states,/furuta/command,/furuta/controller/status,/furuta/friction/estimate,/furuta/sim/true_state,/furuta/sim/status,/furuta/reference
+    topics: /furuta/joint_states,/furuta/command,/furuta/controller/status,/furuta/friction/estimate,/furuta/sim/true_state,/furuta/sim/status,/furuta/reference,/furuta/driver/output
     segment_s: 1.0
     metadata_file: ''

@@ -30,7 +30,8 @@ def test_swing_up_and_balance_through_the_driver_and_the_emulator(ros_domain, tm
           + ", ".join(f"{p['name']}: theta_rms {p['theta_rms']:.4f}, phi_rms {p['phi_rms']:.4f}"
                       for p in run["phases"]))
     assert run["plant"] == "driver" and run["clock"] == "realtime"
-    assert run["catch_time_s"] is not None and run["catch_time_s"] < 8.0
+    # The swing-up is part of the run: the driver is activated at the scenario's start.
+    assert run["catch_time_s"] is not None and 0.5 < run["catch_time_s"] < 8.0
     balance = next(p for p in run["phases"] if p["name"] == "balance")
     assert balance["theta_rms"] < 0.02
     contents = read_bag(bag)

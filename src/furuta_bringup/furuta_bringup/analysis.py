@@ -107,6 +107,11 @@ def signals_from_bag(bag: BagContents) -> tuple[RunSignals, dict]:
     est = [list(m.data) for _, m in bag.messages.get(topics.FRICTION_ESTIMATE, [])
            if len(m.data) == est_width]
     estimate = np.array(est) if est else np.zeros((0, est_width))
+    start = bag.custom_data.get("scenario_start_s")
+    if start:
+        # A real-time run: stamps are wall time; the scenario's t = 0 is this.
+        t = t - float(start)
+        facts["scenario_start_s"] = float(start)
     return RunSignals(t=t, theta=x[:, 0], theta_dot=x[:, 1], phi=x[:, 2], phi_dot=x[:, 3],
                       mode=mode,
                       reference=reference, phi_offset=offset, u=u, status=status,

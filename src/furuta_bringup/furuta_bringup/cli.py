@@ -5,12 +5,12 @@ import argparse
 import sys
 from typing import Optional, Sequence
 
-from . import (verb_analyze, verb_bag, verb_demo, verb_gap, verb_model, verb_params,
-               verb_report, verb_run)
+from . import (verb_analyze, verb_bag, verb_bench, verb_demo, verb_gap, verb_model,
+               verb_params, verb_report, verb_run)
 from .output import CliError
 
 _VERBS = (verb_model, verb_params, verb_run, verb_analyze, verb_gap, verb_bag, verb_report,
-          verb_demo)
+          verb_bench, verb_demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

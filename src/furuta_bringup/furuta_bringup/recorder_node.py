@@ -61,6 +61,14 @@ class RecorderNode(Node):
         self.writer.write(topic, self.get_clock().now().nanoseconds, bytes(data))
 
     def _rotate_if_old(self) -> None:
+        # The runner adds what it learns during the run (a real-time run's
+        # start) to the metadata file; later segments and the merge carry it.
+        path = self.params.values["metadata_file"]
+        if path:
+            try:
+                self.writer.custom_data = _custom_data(path)
+            except ParamError:
+                pass
         self.writer.write_idle()
         counts = self.writer.counts
         self._status_pub.publish(float_array(

@@ -15,6 +15,7 @@ TOPIC_TYPES: dict[str, str] = {
     T.SIM_TRUE_STATE: "sensor_msgs/msg/JointState",
     T.SIM_STATUS: "std_msgs/msg/Float64MultiArray",
     T.REFERENCE: "std_msgs/msg/Float64",
+    T.DRIVER_OUTPUT: "std_msgs/msg/Float64MultiArray",
 }
 DEFAULT_TOPICS = ",".join(TOPIC_TYPES)
 

@@ -18,6 +18,8 @@ from typing import Any, Optional
 
 import yaml
 from rosgraph_msgs.msg import Clock
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -34,13 +36,17 @@ from .recorder_params import TOPIC_TYPES
 from .tables import TABLES
 
 PLANT_NODE = "furuta_sim"
+DRIVER_NODE = "furuta_driver"
 CONTROLLER_NODE = "furuta_controller"
 ESTIMATOR_NODE = "furuta_friction"
 RECORDER_NODE = "furuta_recorder"
+EMULATOR = "furuta_device_emulator"
 _NODE_MODULES = {PLANT_NODE: "furuta_sim.plant_node",
+                 DRIVER_NODE: "furuta_driver.driver_node",
                  CONTROLLER_NODE: "furuta_control.controller_node",
                  ESTIMATOR_NODE: "furuta_friction.estimator_node"}
 _RECORDER_MODULE = "furuta_bringup.recorder_node"
+_EMULATOR_MODULE = "furuta_driver.emulator"
 
 
 @dataclass
@@ -55,6 +61,23 @@ class RunOptions:
     lockstep: bool = True
     bag_path: Optional[Path] = None          # record the run here (None: no bag)
     record_topics: Optional[list[str]] = None  # None: every recordable topic
+    plant: str = "sim"                       # "sim" or "driver"
+    device: Optional[str] = None             # driver: the rig's port (None: the emulator)
+
+    @property
+    def plant_node(self) -> str:
+        """The node that publishes the state: the simulated plant or the driver."""
+        return DRIVER_NODE if self.plant == "driver" else PLANT_NODE
+
+    @property
+    def nodes(self) -> list[str]:
+        """The nodes this run starts (the recorder aside)."""
+        return [self.plant_node, CONTROLLER_NODE, ESTIMATOR_NODE]
+
+    @property
+    def device_path(self) -> str:
+        """The port the driver opens: the user's, or the emulator's pty link."""
+        return self.device or str(self.run_dir / "device")
 
 
 def parse_set(text: str) -> tuple[str, str, Any]:
@@ -76,9 +99,12 @@ def node_values(options: RunOptions) -> dict[str, dict[str, Any]]:
         node, param, value = parse_set(text)
         sets.setdefault(node, {})[param] = value
     run_specific = {PLANT_NODE: {"clock_mode": "lockstep" if options.lockstep else "realtime",
-                                 "start_held": options.lockstep, "seed": options.seed}}
+                                 "start_held": options.lockstep, "seed": options.seed},
+                    DRIVER_NODE: {"device": options.device_path}}
     result = {}
-    for node in _NODE_MODULES:
+    # The plant's values are resolved for a driver run too: the emulator runs on them.
+    for node in [PLANT_NODE] + options.nodes[1:] + ([DRIVER_NODE] if options.plant == "driver"
+                                                    else []):
         files = [base / f"{node}.yaml"] + [base / f for f in options.scenario.params] \
             + [Path(f) for f in options.param_files]
         try:
@@ -116,31 +142,49 @@ def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
     try:
         if options.bag_path is not None:
             _start_recorder(group, options, values, params_file)
-        for node, module in _NODE_MODULES.items():
-            argv = [sys.executable, "-m", module, "--ros-args", "--params-file", str(params_file)]
+        if options.plant == "driver" and options.device is None:
+            _start_emulator(group, options, params_file)
+        for node in options.nodes:
+            argv = [sys.executable, "-m", _NODE_MODULES[node], "--ros-args", "--params-file",
+                    str(params_file)]
             if options.lockstep and node != PLANT_NODE:
                 argv += ["-p", "use_sim_time:=true"]
             group.start(node, argv)
         client = GraphClient("furuta_run", use_sim_time=options.lockstep)
         collected = _Collector(client)
-        _wait_for_graph(client, group, recording=options.bag_path is not None
+        if options.plant == "driver":
+            client.wait_for_nodes([DRIVER_NODE], timeout_s=60.0)
+            _driver_transition(client, Transition.TRANSITION_CONFIGURE, "configure")
+        _wait_for_graph(client, group, options.nodes, recording=options.bag_path is not None
                         and (options.record_topics is None
                              or topics.JOINT_STATES in options.record_topics))
+        if options.plant == "driver":
+            # Active (states out, motor driven) only now, so the run starts at t = 0.
+            _driver_transition(client, Transition.TRANSITION_ACTIVATE, "activate")
         progress(f"furuta run: graph up ({'lockstep' if options.lockstep else 'real time'}), "
                  f"playing {options.scenario.name} for {options.scenario.duration_s} s")
+        play_start = time.monotonic()
         _play(client, group, collected, options)
         wall = time.monotonic() - wall_start
+        play_wall = time.monotonic() - play_start
         if options.bag_path is not None:
+            if not options.lockstep:
+                # In real time the plant (or the rig) streams on: stop the sources
+                # first, so that the recorder's count comes to rest.
+                group.stop(names=list(options.nodes))
+                group.stop(names=[EMULATOR])
             _drain_recorder(client, group, collected)
     except GraphError as exc:
         raise CliError(f"{exc}{_logs(group)}") from None
     finally:
         if client is not None:
             client.close()
-        # The recorder last, with time to close and merge its bag.
-        group.stop(names=[n for n in _NODE_MODULES])
+        # The nodes first (the driver sends zero as it stops), the emulator, then
+        # the recorder last, with time to close and merge its bag.
+        group.stop(names=list(options.nodes))
+        group.stop(names=[EMULATOR])
         group.stop(grace_s=60.0)
-    facts = {"wall_time_s": wall,
+    facts = {"wall_time_s": wall, "play_wall_s": play_wall,
              "realtime_factor": options.scenario.duration_s / wall if wall > 0 else None,
              "params_file": str(params_file)}
     return facts, values
@@ -152,7 +196,7 @@ def _drain_recorder(client: GraphClient, group: ProcessGroup, collected: "_Colle
     last = [-1.0, time.monotonic()]
 
     def drained() -> bool:
-        if group.failed():
+        if any(p.name == RECORDER_NODE for p in group.failed()):
             raise GraphError("the recorder exited before the end")
         if not collected.recorder:
             return False
@@ -195,10 +239,11 @@ def _start_recorder(group: ProcessGroup, options: RunOptions, values: dict,
     record = options.record_topics or list(TOPIC_TYPES)
     meta = {"scenario": yaml.safe_dump(options.scenario.doc, sort_keys=False),
             "params": params_file.read_text(), "seed": str(options.seed),
-            "clock": "lockstep" if options.lockstep else "realtime", "plant": "sim",
+            "clock": "lockstep" if options.lockstep else "realtime", "plant": options.plant,
+            "device": options.device or ("emulator" if options.plant == "driver" else ""),
             "furuta_version": __version__, "topics": ",".join(record),
             "param_files": yaml.safe_dump(
-                [str(params_dir() / f"{node}.yaml") for node in _NODE_MODULES]
+                [str(params_dir() / f"{node}.yaml") for node in options.nodes]
                 + [str(params_dir() / f) for f in options.scenario.params]
                 + [str(Path(f).resolve()) for f in options.param_files]),
             "sets": yaml.safe_dump(list(options.sets))}
@@ -212,7 +257,48 @@ def _start_recorder(group: ProcessGroup, options: RunOptions, values: dict,
     group.start(RECORDER_NODE, argv)
 
 
-def _wait_for_graph(client: GraphClient, group: ProcessGroup, recording: bool = False) -> None:
+def _mark_scenario_start(options: RunOptions, now_ns: int) -> None:
+    """Real time: tell the recorder when the scenario's t = 0 is on the stamps' clock.
+
+    Stamps are wall time then; analysis subtracts this so phases line up. The
+    recorder re-reads its metadata file and stores the key in the bag.
+    """
+    meta_file = options.run_dir / "bag_metadata.yaml"
+    if options.bag_path is None or not meta_file.exists():
+        return
+    meta = yaml.safe_load(meta_file.read_text()) or {}
+    meta["scenario_start_s"] = f"{now_ns * 1e-9:.9f}"
+    tmp = meta_file.with_suffix(".tmp")
+    tmp.write_text(yaml.safe_dump(meta, sort_keys=False))
+    tmp.replace(meta_file)
+
+
+def _start_emulator(group: ProcessGroup, options: RunOptions, params_file: Path) -> None:
+    """The device emulator on a pty linked at the driver's device path, on the run's plant."""
+    link = Path(options.device_path)
+    group.start(EMULATOR, [sys.executable, "-m", _EMULATOR_MODULE, "--link", str(link),
+                           "--params", str(params_file), "--calibration", str(params_file),
+                           "--seed", str(options.seed)])
+    deadline = time.monotonic() + 30.0
+    while not link.is_symlink():
+        if group.failed() or time.monotonic() > deadline:
+            raise GraphError(f"the device emulator did not make {link}")
+        time.sleep(0.05)
+
+
+def _driver_transition(client: GraphClient, transition: int, name: str) -> None:
+    """One lifecycle transition of the driver (configure: open and handshake)."""
+    request = ChangeState.Request()
+    request.transition.id = transition
+    response = client.call(ChangeState, f"/{DRIVER_NODE}/change_state", request,
+                           timeout_s=30.0)
+    if not response.success:
+        raise GraphError(f"the driver refused to {name} (see its log)")
+    progress(f"furuta run: driver {name}d")
+
+
+def _wait_for_graph(client: GraphClient, group: ProcessGroup, nodes: list[str],
+                    recording: bool = False) -> None:
     def ready() -> bool:
         if group.failed():
             raise GraphError("a node exited at start")
@@ -222,18 +308,25 @@ def _wait_for_graph(client: GraphClient, group: ProcessGroup, recording: bool = 
                 and node.count_publishers(topics.COMMAND) >= 1
                 and node.count_subscribers(topics.COMMAND) >= 2
                 and node.count_subscribers(topics.FRICTION_ESTIMATE) >= 1)
-    client.wait_for_nodes(list(_NODE_MODULES) + ([RECORDER_NODE] if recording else []),
+    client.wait_for_nodes(list(nodes) + ([RECORDER_NODE] if recording else []),
                           timeout_s=60.0)
     client.wait_for(ready, 60.0, "the nodes' topics to connect")
 
 
-def _apply(client: GraphClient, scenario: Scenario, t: float) -> None:
+def _apply(client: GraphClient, scenario: Scenario, t: float, nodes: list[str]) -> None:
     for node, changes in scenario.changes_at(t).items():
+        if node not in nodes:
+            # A real rig's physics cannot be set: the scenario's plant changes are skipped.
+            progress(f"  t = {t:6.2f} s  {node} is not in this graph; skipped {changes}")
+            continue
         ok, reason = client.set_parameters(node, changes, atomically=True)
         if not ok:
             raise GraphError(f"at t = {t} s {node} refused {changes}: {reason}")
         progress(f"  t = {t:6.2f} s  {node}: " + ", ".join(f"{k}={v}" for k, v in changes.items()))
     for service in scenario.calls_at(t):
+        if service.strip("/").split("/")[0] not in nodes:
+            progress(f"  t = {t:6.2f} s  {service}: no such node in this graph; skipped")
+            continue
         response = client.call(Trigger, service)
         if not response.success:
             raise GraphError(f"at t = {t} s {service} failed: {response.message}")
@@ -255,11 +348,12 @@ def _play(client: GraphClient, group: ProcessGroup, collected: _Collector,
                     raise GraphError("a node exited during the run")
                 return collected.clock_ns >= target_ns
             client.wait_for(reached, 60.0 + 20.0 * t, f"simulated time {t} s")
-            _apply(client, scenario, t)
+            _apply(client, scenario, t, options.nodes)
     else:
         start = time.monotonic()
+        _mark_scenario_start(options, client.node.get_clock().now().nanoseconds)
         for t in marks:
             client.wait_for(lambda t=t: time.monotonic() - start >= t, t + 60.0, f"t = {t} s")
             if group.failed():
                 raise GraphError("a node exited during the run")
-            _apply(client, scenario, t)
+            _apply(client, scenario, t, options.nodes)

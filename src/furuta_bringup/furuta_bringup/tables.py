@@ -3,13 +3,14 @@ from __future__ import annotations
 
 from furuta_common.params import ParamTable
 from furuta_control.control_params import CONTROL_TABLE
+from furuta_driver.driver_params import DRIVER_TABLE
 from furuta_friction.estimator_params import ESTIMATOR_TABLE
 from furuta_sim.plant_params import PLANT_TABLE
 
 from .recorder_params import RECORDER_TABLE
 
-TABLES: dict[str, ParamTable] = {t.node: t for t in (PLANT_TABLE, CONTROL_TABLE, ESTIMATOR_TABLE,
-                                                     RECORDER_TABLE)}
+TABLES: dict[str, ParamTable] = {t.node: t for t in (PLANT_TABLE, DRIVER_TABLE, CONTROL_TABLE,
+                                                     ESTIMATOR_TABLE, RECORDER_TABLE)}
 
 
 def defaults_yaml(table: ParamTable) -> str:

@@ -21,7 +21,11 @@ from .bagfile import BagError
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("run", help="run the node graph on a scenario")
     parser.add_argument("--scenario", required=True, metavar="NAME|FILE")
-    parser.add_argument("--plant", choices=("sim", "driver"), default="sim")
+    parser.add_argument("--plant", choices=("sim", "driver"), default="sim",
+                        help="sim: the simulated plant; driver: the hardware driver, on the "
+                             "rig named by --device or on the device emulator (real time)")
+    parser.add_argument("--device", metavar="PORT", help="driver: the rig's serial port "
+                        "(default: start the device emulator)")
     parser.add_argument("--params", action="append", default=[], metavar="FILE",
                         help="parameter YAML for any node (repeatable, later wins)")
     parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE")
@@ -31,15 +35,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "(default: every topic of the graph)")
     parser.add_argument("--seed", type=int, default=0, help="noise seed of the plant")
     clock = parser.add_mutually_exclusive_group()
-    clock.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
-                       help="simulated time, as fast as the graph goes (default)")
+    clock.add_argument("--lockstep", dest="lockstep", action="store_true", default=None,
+                       help="simulated time, as fast as the graph goes (default for sim)")
     clock.add_argument("--realtime", dest="lockstep", action="store_false")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     if args.plant == "driver":
-        raise CliError("--plant driver needs the hardware driver (not built yet)")
+        if args.lockstep:
+            raise CliError("--plant driver runs in real time (a rig has no lockstep); "
+                           "drop --lockstep")
+        args.lockstep = False
+    elif args.device:
+        raise CliError("--device is for --plant driver")
+    elif args.lockstep is None:
+        args.lockstep = True
     try:
         scenario = load_scenario(args.scenario)
     except ScenarioError as exc:
@@ -57,13 +68,14 @@ def run(args: argparse.Namespace) -> int:
             raise CliError(str(exc)) from None
     options = RunOptions(scenario=scenario, run_dir=run_dir, param_files=args.params,
                          sets=args.set, seed=args.seed, lockstep=args.lockstep,
-                         bag_path=bag, record_topics=record)
+                         bag_path=bag, record_topics=record, plant=args.plant,
+                         device=args.device)
     facts, _ = run_graph(options)
     try:
         analysed = analyze_bag(bag)
     except BagError as exc:
         raise CliError(f"the run's bag: {exc}") from None
-    result = {"bag": str(bag), "run_dir": str(run_dir), "seed": args.seed,
+    result = {"bag": str(bag), "run_dir": str(run_dir), "seed": args.seed, "plant": args.plant,
               "clock": "lockstep" if args.lockstep else "realtime",
               "wall_time_s": facts["wall_time_s"], "realtime_factor": facts["realtime_factor"],
               **analysed}
