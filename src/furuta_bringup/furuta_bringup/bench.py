@@ -5,8 +5,9 @@ controller, and a probe node takes every state and command for the given
 seconds. For each sample:
 
 * *lateness*: its stamp (the plant's timer callback, after the integration
-  step) minus its place on the ideal grid of the period (the earliest sample
-  sets the grid), so a late wake-up or a slow step shows; median, p99, max;
+  step) minus its place on the timer's grid (the straight line through the
+  stamps, so a slightly different timer rate is not counted; its earliest
+  sample is 0), so a late wake-up or a slow step shows; median, p99, max;
 * *echo*: the command answering it (``data[1]`` is the state's stamp)
   arrived at the probe this long after the stamp: state out, through the
   controller, command back; a *deadline miss* is an echo longer than the
@@ -103,10 +104,14 @@ def loop_latency(period_s: float, seconds: float, work: Path, env: dict) -> dict
         group.stop()
     stamps = np.array(states)
     k = np.round((stamps - stamps[0]) / period_s)
-    lateness = stamps - (stamps[0] + k * period_s)
+    # The timer's own rate may differ slightly from the period (a drift, not a
+    # latency): lateness is measured from the best straight line through k.
+    slope, intercept = np.polyfit(k, stamps, 1)
+    lateness = stamps - (intercept + slope * k)
     lateness -= lateness.min()
     echo = np.array(echoes)
     out = {"period_s": period_s, "samples": int(stamps.size), **_quantiles(lateness),
+           "measured_period_s": float(slope),
            "deadline_misses": int(np.sum(echo > period_s)),
            "echo_median_us": float(np.median(echo) * 1e6),
            "echo_p99_us": float(np.percentile(echo, 99) * 1e6)}

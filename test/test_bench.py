@@ -1,0 +1,41 @@
+"""``furuta bench``: it runs and reports the contract's keys (no wall-clock assertion)."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.graph
+
+
+@pytest.mark.timeout(300)
+def test_bench_reports_latency_and_lockstep_speed_with_baselines(ros_domain):
+    """Every period's row has the contract's keys, counts real samples, and carries its
+    baseline; the lockstep factor and its in-process baseline are positive numbers."""
+    from furuta_common.processes import ros_environment
+    out = subprocess.run([sys.executable, "-m", "furuta_bringup.cli", "bench", "--json",
+                          "--periods", "0.01,0.005", "--seconds", "2", "--lockstep-s", "4"],
+                         capture_output=True, text=True, timeout=280,
+                         env=ros_environment(ros_domain))
+    assert out.returncode == 0, out.stderr[-3000:]
+    r = json.loads(out.stdout)
+    print("\n", json.dumps(r, indent=1))
+    assert [row["period_s"] for row in r["latency"]] == [0.01, 0.005]
+    for row in r["latency"]:
+        for key in ("period_s", "median_us", "p99_us", "max_us", "deadline_misses", "samples",
+                    "echo_median_us", "echo_p99_us", "baseline_median_us", "baseline_p99_us"):
+            assert key in row, key
+        assert 10 < row["samples"] <= 1.05 * 2.0 / row["period_s"], row
+        assert 0 <= row["median_us"] <= row["p99_us"] <= row["max_us"]
+        assert 0 <= row["deadline_misses"] <= row["samples"]
+        assert row["measured_period_s"] == pytest.approx(row["period_s"], rel=0.02)
+    assert r["lockstep_realtime_factor"] > 0 and r["in_process_realtime_factor"] > 0
+
+
+def test_bench_refuses_bad_periods():
+    """A period outside the plant's range is refused in one line."""
+    out = subprocess.run([sys.executable, "-m", "furuta_bringup.cli", "bench", "--periods",
+                          "0.5"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--periods" in lines[0]
