@@ -100,21 +100,16 @@ def one_step(values: Mapping, ctx: Context, select: np.ndarray | None = None) ->
     """
     iv = ctx.intervals
     rows = np.arange(iv.n) if select is None else np.flatnonzero(select)
-    plant = plant_from_values(plant_values(values, iv.h))
-    sensors = plant.effects.sensors
-    offsets = np.array([sensors.offset_theta, 0.0, sensors.offset_phi, 0.0])
-    delay = plant.effects.actuator.delay_samples
-    x = iv.recording.x - offsets
-    u = ctx.u_history
-    pending = iv.history(rows, delay) if delay else None
+    start = _Starts(values, ctx, rows)
+    x = start.x
     predicted = np.empty((rows.size, 2))
-    for j, row in enumerate(rows):
-        k = int(iv.k[row])
-        plant.reset(x[k], pending=pending[j] if delay else ())
-        plant.step(float(u[k]))
-        state = plant.state
+    for j in range(rows.size):
+        k = start.reset(j)
+        start.plant.step(float(ctx.u_history[k]))
+        state = start.plant.state
         predicted[j, 0] = state[1]
         predicted[j, 1] = state[3]
+    plant = start.plant
     k = iv.k[rows]
     dv = x[k + 1][:, [1, 3]] - predicted
     p = plant.params
@@ -122,6 +117,32 @@ def one_step(values: Mapping, ctx: Context, select: np.ndarray | None = None) ->
     scale = 1.0 / (p.g * iv.h)
     return np.column_stack([(m11 * dv[:, 0] + m12 * dv[:, 1]) * scale,
                             (m12 * dv[:, 0] + m22 * dv[:, 1]) * scale])
+
+
+class _Starts:
+    """The simulator of ``values``, put at the recorded (sensor-corrected) states of ``rows``.
+
+    One place for what every prediction from a recording needs: the plant at
+    the recording's period, the sensor offsets taken off the measured state,
+    and an input delay's line filled with the commands sent before.
+    """
+
+    def __init__(self, values: Mapping, ctx: Context, rows: np.ndarray) -> None:
+        iv = ctx.intervals
+        self.plant = plant_from_values(plant_values(values, iv.h))
+        sensors = self.plant.effects.sensors
+        self.offsets = np.array([sensors.offset_theta, 0.0, sensors.offset_phi, 0.0])
+        self.x = iv.recording.x - self.offsets
+        self._k = iv.k[rows]
+        delay = self.plant.effects.actuator.delay_samples
+        self._pending = iv.history(rows, delay) if delay else None
+
+    def reset(self, j: int) -> int:
+        """Put the plant at the start of the j-th row; returns its sample index."""
+        k = int(self._k[j])
+        self.plant.reset(self.x[k], pending=self._pending[j] if self._pending is not None
+                         else ())
+        return k
 
 
 def noise_sigma(values: Mapping, ctx: Context) -> np.ndarray:
@@ -218,24 +239,15 @@ def multi_step_error(values: Mapping, ctx: Context, starts: np.ndarray,
     From each start the simulator runs on the recorded commands; its measured
     (theta, phi), offsets included, is compared with the recording's.
     """
-    iv = ctx.intervals
-    plant = plant_from_values(plant_values(values, iv.h))
-    sensors = plant.effects.sensors
-    offsets = np.array([sensors.offset_theta, 0.0, sensors.offset_phi, 0.0])
-    delay = plant.effects.actuator.delay_samples
-    x_meas = iv.recording.x
-    x = x_meas - offsets
-    u = ctx.u_history
-    pending = iv.history(starts, delay) if delay else None
+    start = _Starts(values, ctx, starts)
+    x_meas, offsets, u = ctx.intervals.recording.x, start.offsets, ctx.u_history
     out = np.empty((starts.size, horizon, 2))
-    for w, row in enumerate(starts):
-        k0 = int(iv.k[row])
-        plant.reset(x[k0], pending=pending[w] if delay else ())
+    for w in range(starts.size):
+        k0 = start.reset(w)
         for j in range(horizon):
-            plant.step(float(u[k0 + j]))
-            th, _, ph, _ = plant.state
+            start.plant.step(float(u[k0 + j]))
+            th, _, ph, _ = start.plant.state
             target = x_meas[k0 + j + 1]
-            d_theta = th + offsets[0] - target[0]
-            out[w, j, 0] = math.remainder(d_theta, 2.0 * math.pi)
+            out[w, j, 0] = math.remainder(th + offsets[0] - target[0], 2.0 * math.pi)
             out[w, j, 1] = ph + offsets[2] - target[2]
     return out
