@@ -44,6 +44,7 @@ from .fit import Fit
 from .model import (Context, joint_forces, make_context, multi_step_error, noise_sigma,
                     one_step, window_starts)
 from .search import EffectSearch, Scored, significance
+from .stats import gap_share
 from .where import channel_shares, excess, regimes, structure, velocity_curve
 
 Progress = Callable[[str], None]
@@ -112,22 +113,20 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     n_test = int(test.sum())
     floor_sd = math.sqrt(4.0 * n_test)
     gap = s_nom_total - 2.0 * n_test
-    denominator = max(gap, 3.0 * floor_sd)
 
     ranked = search.singles()
     verified = {s.fit.name: search.sim_score(s.fit) for s in ranked[:options.verify]
                 if s.total < s_nom_total}
     chosen = search.choose_single(list(verified.values()), options.min_sigma,
-                                  options.min_reduction, floor_sd)
+                                  options.min_reduction)
     if chosen is not None:
         chosen = search.grow(chosen, [s.fit for s in ranked[:options.pair_leaders]],
                              max_effects=options.max_effects, verify=options.verify,
-                             min_sigma=options.min_sigma, min_reduction=options.min_reduction,
-                             floor_sd=floor_sd)
+                             min_sigma=options.min_sigma, min_reduction=options.min_reduction)
     singles = {s.fit.name: s for s in ranked}
 
     verdict = chosen.fit.name if chosen else NONE
-    effects = _effect_rows(chosen, singles, verified, z_nom, denominator, nominal)
+    effects = _effect_rows(chosen, singles, verified, z_nom, nominal)
     result = {
         "verdict": verdict,
         "channels": channel_shares(ex),
@@ -153,7 +152,7 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
         diagnosis.augmented = chosen.fit.values
         diagnosis.change = joint_forces(chosen.fit.values, ctx) - joint_forces(nominal, ctx)
         result["one_step"] = {
-            "heldout_reduction": (s_nom_total - chosen.total) / denominator,
+            "heldout_reduction": EffectSearch.reduction(chosen, z_nom),
             "rms_before": _rms(residual[test]),
             "rms_after": _rms(chosen.weighted / weight[test])}
         result["velocity_curve"] = velocity_curve(residual, ctx, change=diagnosis.change)
@@ -189,17 +188,16 @@ def _parameters(f: Fit, nominal: Mapping) -> dict:
 
 
 def _effect_rows(chosen: Optional[Scored], singles: Mapping[str, Scored],
-                 verified: Mapping[str, Scored], z_nom: np.ndarray, denominator: float,
+                 verified: Mapping[str, Scored], z_nom: np.ndarray,
                  nominal: Mapping) -> list[dict]:
     """The contract's ``effects``: the verdict first, then every candidate by its score."""
-    total = float(np.sum(z_nom ** 2))
 
     def row(s: Scored) -> dict:
         return {"name": s.fit.name,
                 "parameters": _parameters(s.fit, nominal),
                 "uncertainty": dict(s.fit.std),
                 "nominal": {k: nominal[k] for k in s.fit.parameters},
-                "heldout_reduction": (total - s.total) / denominator,
+                "heldout_reduction": EffectSearch.reduction(s, z_nom),
                 "significance_sigma": significance(z_nom, s.weighted),
                 "scored_by": s.by,
                 "accepted": chosen is not None and s.fit.name == chosen.fit.name}
@@ -239,5 +237,4 @@ def gap_reduction(rec: Recording, nominal: Mapping, values: Mapping) -> float:
     weight = 1.0 / noise_sigma(nominal, ctx)
     before = float(np.sum((one_step(nominal, ctx) * weight) ** 2))
     after = float(np.sum((one_step(values, ctx) * weight) ** 2))
-    gap = max(before - 2.0 * iv.n, 3.0 * math.sqrt(4.0 * iv.n))
-    return (before - after) / gap
+    return gap_share(before, after, iv.n)

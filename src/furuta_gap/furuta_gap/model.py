@@ -91,15 +91,15 @@ def plant_values(values: Mapping, h: float) -> dict:
     return out
 
 
-def one_step(values: Mapping, ctx: Context, select: np.ndarray | None = None) -> np.ndarray:
-    """Residual of the simulator over the intervals (all, or ``select``), shape (m, 2), u.
+def one_step(values: Mapping, ctx: Context) -> np.ndarray:
+    """Residual of the simulator over the intervals of ``ctx``, shape (m, 2), u.
 
     Column 0 is the pendulum equation, column 1 the arm equation: the force
     that, added to the model over the interval, would make it land on the
     next recorded velocities.
     """
     iv = ctx.intervals
-    rows = np.arange(iv.n) if select is None else np.flatnonzero(select)
+    rows = np.arange(iv.n)
     start = _Starts(values, ctx, rows)
     x = start.x
     predicted = np.empty((rows.size, 2))

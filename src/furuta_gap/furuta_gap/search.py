@@ -22,9 +22,9 @@ from typing import Callable, Mapping, Optional
 import numpy as np
 
 from .candidates import CANDIDATES
-from .fit import Fit, fit
+from .fit import Fit, fit, predicted_change
 from .model import Context, joint_forces, one_step, with_values
-from .stats import variance_inflation
+from .stats import gap_share, variance_inflation
 
 #: Largest number of training intervals a fit uses (evenly spread); beyond it
 #: the parameters do not get better, only slower.
@@ -111,6 +111,7 @@ class EffectSearch:
         self._f_test = joint_forces(nominal, self.ctx_test)
         self.nominal_weighted = self._r_test * self._w_test
         self._linearised: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._test_forces: dict[str, np.ndarray] = {}
         u = ctx.u_history[ctx.k]
         self.scales = {"command": float(np.percentile(np.abs(u), 90)) or 0.1,
                        "phi": float(np.median(ctx.phi_mid))}
@@ -133,10 +134,12 @@ class EffectSearch:
     def force_score(self, f: Fit, around: Optional[Scored] = None) -> Scored:
         """Force-model score, from the nominal residual or from ``around``'s simulator one."""
         if around is None:
-            change = joint_forces(f.values, self.ctx_test) - self._f_test
+            change = predicted_change(f.values, self._f_test, self.ctx_test)
             return Scored(f, (self._r_test - change) * self._w_test, "force_model")
-        change = joint_forces(f.values, self.ctx_test) - joint_forces(around.fit.values,
-                                                                      self.ctx_test)
+        name = around.fit.name
+        if name not in self._test_forces:       # once per fit, not once per trial
+            self._test_forces[name] = joint_forces(around.fit.values, self.ctx_test)
+        change = predicted_change(f.values, self._test_forces[name], self.ctx_test)
         return Scored(f, around.weighted - change * self._w_test, "force_model")
 
     def sim_score(self, f: Fit) -> Scored:
@@ -153,18 +156,17 @@ class EffectSearch:
             out.append(self.force_score(self.fit([c])))
         return sorted(out, key=lambda s: s.total)
 
-    def reduction(self, s: Scored, before: np.ndarray, floor_sd: float) -> float:
+    @staticmethod
+    def reduction(s: Scored, before: np.ndarray) -> float:
         """Share of the gap of ``before`` (above the noise floor) that ``s`` removes."""
-        floor = 2.0 * before.shape[0]
-        gap = max(float(np.sum(before ** 2)) - floor, 3.0 * floor_sd)
-        return (float(np.sum(before ** 2)) - s.total) / gap
+        return gap_share(float(np.sum(before ** 2)), s.total, before.shape[0])
 
     def choose_single(self, verified: list[Scored], min_sigma: float,
-                      min_reduction: float, floor_sd: float) -> Optional[Scored]:
+                      min_reduction: float) -> Optional[Scored]:
         """The accepted single effect: significant, large, and the simplest of the best."""
         before = self.nominal_weighted
         eligible = [s for s in verified if significance(before, s.weighted) >= min_sigma
-                    and self.reduction(s, before, floor_sd) >= min_reduction]
+                    and self.reduction(s, before) >= min_reduction]
         if not eligible:
             return None
         best = min(eligible, key=lambda s: s.total)
@@ -188,8 +190,7 @@ class EffectSearch:
             s = trial
         return s
 
-    def prune(self, chosen: Scored, *, min_sigma: float, min_reduction: float,
-              floor_sd: float) -> Scored:
+    def prune(self, chosen: Scored, *, min_sigma: float, min_reduction: float) -> Scored:
         """Drop effects of a combination that the others make redundant.
 
         Forward selection can take an effect that a later one explains
@@ -207,7 +208,7 @@ class EffectSearch:
                                                                    anchored=anchor)), rounds=2)
                                for anchor in (rest, ())), key=lambda s: s.total)
                 sigma = significance(reduced.weighted, chosen.weighted)
-                share = self.reduction(chosen, reduced.weighted, floor_sd)
+                share = self.reduction(chosen, reduced.weighted)
                 self.progress(f"gap: {c.name} in {chosen.fit.name}: {sigma:.1f} sigma, "
                               f"{100 * share:.0f} % of the gap without it")
                 if sigma < min_sigma or share < min_reduction:
@@ -219,7 +220,7 @@ class EffectSearch:
         return chosen
 
     def grow(self, chosen: Scored, leaders: list[Fit], *, max_effects: int, verify: int,
-             min_sigma: float, min_reduction: float, floor_sd: float) -> Scored:
+             min_sigma: float, min_reduction: float) -> Scored:
         """Add effects to ``chosen`` while each addition is significant and large enough.
 
         Pairs of the ``leaders`` (the best singles) compete with the first
@@ -249,7 +250,7 @@ class EffectSearch:
                     break
                 sim = self.sim_score(trial.fit)
                 sigma = significance(chosen.weighted, sim.weighted)
-                share = self.reduction(sim, chosen.weighted, floor_sd)
+                share = self.reduction(sim, chosen.weighted)
                 ok = sigma >= min_sigma and share >= min_reduction
                 self.progress(f"gap: {sim.fit.name} over {chosen.fit.name}: {sigma:.1f} sigma, "
                               f"removes {100 * share:.0f} % of the gap left"
@@ -259,5 +260,4 @@ class EffectSearch:
             if not passed:
                 break
             chosen = self.refine(min(passed, key=lambda s: s.total))
-        return self.prune(chosen, min_sigma=min_sigma, min_reduction=min_reduction,
-                          floor_sd=floor_sd)
+        return self.prune(chosen, min_sigma=min_sigma, min_reduction=min_reduction)

@@ -54,11 +54,13 @@ def variance_inflation(series: np.ndarray) -> float:
     return 1.0 + 2.0 * total
 
 
-def paired_t(difference: np.ndarray) -> float:
-    """t statistic of the mean of a paired, autocorrelated difference series."""
-    n = difference.size
-    sd = float(np.std(difference))
-    if n < 2 or sd == 0.0:
-        return 0.0 if float(np.mean(difference)) == 0.0 else math.copysign(math.inf,
-                                                                            np.mean(difference))
-    return float(np.mean(difference)) / (sd * math.sqrt(variance_inflation(difference) / n))
+def gap_share(before: float, after: float, intervals: int) -> float:
+    """Share of the gap above the noise floor that going from ``before`` to ``after`` removes.
+
+    ``before`` and ``after`` are weighted sums of squares over ``intervals``
+    intervals, whose noise floor is 2 per interval (two unit-variance
+    channels) with standard deviation sqrt(4 n). A gap smaller than three of
+    those counts as that size, so a share is never a ratio of two noise terms.
+    """
+    floor_sd = math.sqrt(4.0 * intervals)
+    return (before - after) / max(before - 2.0 * intervals, 3.0 * floor_sd)
