@@ -9,6 +9,7 @@ run is repeatable for its seed.
 """
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -173,7 +174,7 @@ def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
                 # first, so that the recorder's count comes to rest.
                 group.stop(names=list(options.nodes))
                 group.stop(names=[EMULATOR])
-            _drain_recorder(client, group, collected)
+            _drain_recorder(client, group, collected, _expected_states(options, values))
     except GraphError as exc:
         raise CliError(f"{exc}{_logs(group)}") from None
     finally:
@@ -190,8 +191,32 @@ def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
     return facts, values
 
 
-def _drain_recorder(client: GraphClient, group: ProcessGroup, collected: "_Collector") -> None:
-    """Wait until the recorder has written what the (held) graph published."""
+def _expected_states(options: RunOptions, values: dict) -> Optional[int]:
+    """How many state samples a lockstep plant published (None: not known).
+
+    It publishes sample k at t = k h for every t before the last hold, the
+    scenario's end; the recorder must have them all before it is stopped.
+    """
+    if not options.lockstep or options.plant != "sim" or (
+            options.record_topics is not None and topics.JOINT_STATES not in options.record_topics):
+        return None
+    h = float(values[PLANT_NODE]["sample_period_s"])
+    return int(math.ceil((options.scenario.duration_s - 1e-6) / h))
+
+
+#: Real time, or a count not reached: the recorder is done when its count has
+#: stood this long (s, wall). A loaded machine can stall a process for a second.
+_RECORDER_QUIET_S = 3.0
+
+
+def _drain_recorder(client: GraphClient, group: ProcessGroup, collected: "_Collector",
+                    expected: Optional[int]) -> None:
+    """Wait until the recorder has written what the (held or stopped) graph published.
+
+    With ``expected`` (lockstep) it waits for that many state samples; it
+    gives up, with a warning, only if the count stands still for
+    ``_RECORDER_QUIET_S``. Without, that quiet spell is the end.
+    """
     progress("furuta run: waiting for the recorder to catch up")
     last = [-1.0, time.monotonic()]
 
@@ -201,10 +226,16 @@ def _drain_recorder(client: GraphClient, group: ProcessGroup, collected: "_Colle
         if not collected.recorder:
             return False
         count = collected.recorder[-1].data[1]     # joint states: the rest may go on (watchdog)
+        if expected is not None and count >= expected:
+            return True
         if count != last[0]:
             last[:] = [count, time.monotonic()]
-        return time.monotonic() - last[1] > 1.0
+        return time.monotonic() - last[1] > _RECORDER_QUIET_S
     client.wait_for(drained, 600.0, "the recorder to write the run")
+    count = int(collected.recorder[-1].data[1])
+    if expected is not None and count < expected:
+        progress(f"furuta run: warning: the recorder wrote {count} of the {expected} "
+                 f"state samples the plant published")
 
 
 def _logs(group: ProcessGroup) -> str:
