@@ -183,9 +183,9 @@ def test_deactivating_zeroes_the_motor_and_stops_the_state(graph, tmp_path):
     client.wait_for(lambda: applying(rig.outputs, 0.05) >= 10, 10.0, "the device applying 0.05")
     n_request = len(rig.outputs)
     rig.change(Transition.TRANSITION_DEACTIVATE)
-    # Counted from the transition's answer: the request itself waits in the
-    # node's queue behind the commands (a ROS service round trip, 8 samples once
-    # on a loaded CI machine); the driver's part starts when it handles it.
+    # Counted from the transition's answer: the driver's part starts when it
+    # handles the request (its own callback group, beside the commands); the
+    # round trip to reach it is the caller's (printed as in_flight).
     n0 = len(rig.outputs)
     in_flight = len(per_sample(data(rig.outputs[n_request:n0])))
     client.spin_for(0.2)

@@ -30,6 +30,7 @@ from typing import Optional
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -75,8 +76,12 @@ class DriverNode(LifecycleNode):
         self._output_pub = self.create_publisher(Float64MultiArray, topics.DRIVER_OUTPUT,
                                                  STATUS_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # The command stream has its own callback group (and main() a second
+        # thread): lifecycle transitions, the emergency stop and parameter
+        # changes are then answered at once, not queued behind commands.
         self.create_subscription(Float64MultiArray, topics.COMMAND, self._on_command,
-                                 CONTROL_QOS)
+                                 CONTROL_QOS,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/calibrate", self._on_calibrate)
@@ -358,7 +363,7 @@ class DriverNode(LifecycleNode):
 
 
 def main(args=None) -> int:
-    return run_node(DriverNode, args)
+    return run_node(DriverNode, args, threads=2)
 
 
 if __name__ == "__main__":
