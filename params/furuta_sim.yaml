@@ -4,7 +4,7 @@
 # sample_period_s: Sample period h of the plant [s] range [0.0005, 0.1]
 # substeps: Runge-Kutta steps per sample period range [1, 1000]
 # lockstep_timeout_s: Lockstep: wall time to wait for a command before advancing with the last one held [s] range [0.001, 60]
-# start_held: Lockstep: start paused at t = 0 until a hold release arrives on /furuta/sim/hold_until (read-only: set at start-up)
+# start_held: Start paused at t = 0 (real time: silent) until a hold release arrives on /furuta/sim/hold_until (read-only: set at start-up)
 # seed: Seed of the sensor noise generator range [0, 2147483647] (read-only: set at start-up)
 # initial_state: Initial (theta, theta_dot, phi, phi_dot), used at start and by the reset service [rad, rad/s] range [-100, 100]
 # model.l: Pendulum length [m] range [0.001, 10] (read-only: set at start-up)

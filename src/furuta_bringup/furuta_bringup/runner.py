@@ -100,7 +100,7 @@ def node_values(options: RunOptions) -> dict[str, dict[str, Any]]:
         node, param, value = parse_set(text)
         sets.setdefault(node, {})[param] = value
     run_specific = {PLANT_NODE: {"clock_mode": "lockstep" if options.lockstep else "realtime",
-                                 "start_held": options.lockstep, "seed": options.seed},
+                                 "start_held": True, "seed": options.seed},
                     DRIVER_NODE: {"device": options.device_path}}
     result = {}
     # The plant's values are resolved for a driver run too: the emulator runs on them.
@@ -368,8 +368,10 @@ def _play(client: GraphClient, group: ProcessGroup, collected: _Collector,
           options: RunOptions) -> None:
     scenario = options.scenario
     marks = sorted(set(scenario.event_times()) | {scenario.duration_s})
+    # The simulated plant starts held: in lockstep it is released up to each
+    # event in turn, in real time once, at t = 0 (a rig's driver is activated).
+    hold = client.publisher(Float64, topics.SIM_HOLD_UNTIL, LATCHED_QOS)
     if options.lockstep:
-        hold = client.publisher(Float64, topics.SIM_HOLD_UNTIL, LATCHED_QOS)
         for t in marks:
             hold.publish(Float64(data=t))
             target_ns = int(round(t * 1e9)) - 1000
@@ -383,6 +385,7 @@ def _play(client: GraphClient, group: ProcessGroup, collected: _Collector,
     else:
         start = time.monotonic()
         _mark_scenario_start(options, client.node.get_clock().now().nanoseconds)
+        hold.publish(Float64(data=math.inf))
         for t in marks:
             client.wait_for(lambda t=t: time.monotonic() - start >= t, t + 60.0, f"t = {t} s")
             if group.failed():

@@ -13,6 +13,9 @@ Clocks
     A wall timer at h. Each tick integrates one period with the newest
     command (zero-order hold) and publishes the new sample, stamped with the
     wall time of the tick.
+    With ``start_held`` it publishes nothing and stands still at its
+    initial state until a positive ``/furuta/sim/hold_until`` arrives (a
+    scenario's t = 0); after that real time is not held.
 ``lockstep``
     Simulated time, published on ``/clock``. After publishing sample k the
     node waits for the command answering it (``data[1]`` equal to the
@@ -80,9 +83,9 @@ class SimPlantNode(Node):
         self._status_pub = self.create_publisher(Float64MultiArray, topics.SIM_STATUS, STATUS_QOS)
         self.create_subscription(Float64MultiArray, topics.COMMAND, self._on_command, CONTROL_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_subscription(Float64, topics.SIM_HOLD_UNTIL, self._on_hold, LATCHED_QOS)
         if self.lockstep:
             self._clock_pub = self.create_publisher(Clock, "/clock", CLOCK_QOS)
-            self.create_subscription(Float64, topics.SIM_HOLD_UNTIL, self._on_hold, LATCHED_QOS)
             # Checks timeouts and start-up re-publishing; wall time on purpose.
             self._timer = self.create_timer(0.005, self._lockstep_watch)
             self._publish_sample()
@@ -139,6 +142,8 @@ class SimPlantNode(Node):
 
     def _on_hold(self, msg: Float64) -> None:
         self._hold_until = msg.data if math.isfinite(msg.data) else math.inf
+        if not self.lockstep:
+            return  # real time: only the start is held (_realtime_tick)
         if self._held and self._t_ns * 1e-9 < self._hold_until - _STAMP_TOLERANCE_S:
             self._held = False
             self._publish_sample()
@@ -152,6 +157,8 @@ class SimPlantNode(Node):
         return response
 
     def _realtime_tick(self) -> None:
+        if self._hold_until <= 0.0:
+            return  # held at the start: no step, no sample, until the release
         self.plant.step(self._command)
         self._t_ns = self.get_clock().now().nanoseconds
         self._publish_state()

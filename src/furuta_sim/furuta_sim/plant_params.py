@@ -63,8 +63,8 @@ PLANT_TABLE = ParamTable(
         ParamSpec("substeps", 10, "Runge-Kutta steps per sample period", "", 1, 1000),
         ParamSpec("lockstep_timeout_s", 1.0, "Lockstep: wall time to wait for a command "
                   "before advancing with the last one held", "s", 0.001, 60.0),
-        ParamSpec("start_held", False, "Lockstep: start paused at t = 0 until a hold release "
-                  "arrives on /furuta/sim/hold_until", read_only=True),
+        ParamSpec("start_held", False, "Start paused at t = 0 (real time: silent) until a "
+                  "hold release arrives on /furuta/sim/hold_until", read_only=True),
         ParamSpec("seed", 0, "Seed of the sensor noise generator", "", 0, 2 ** 31 - 1,
                   read_only=True),
         ParamSpec("initial_state", list(HANGING_AT_REST), "Initial (theta, theta_dot, phi, "

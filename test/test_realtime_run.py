@@ -1,0 +1,35 @@
+"""``furuta run --realtime`` on the simulated plant: the run starts at the scenario's t = 0."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.graph
+
+
+@pytest.mark.timeout(300)
+def test_a_realtime_run_holds_the_plant_until_the_scenario_starts(ros_domain, tmp_path):
+    """The plant stands silent at rest while the graph connects: the first recorded
+    state is the hanging pendulum just after t = 0, and the swing-up is timed from there."""
+    from furuta_common.processes import ros_environment
+    from furuta_bringup.analysis import signals_from_bag
+    from furuta_bringup.bagfile import read_bag
+    bag = tmp_path / "realtime_run"
+    out = subprocess.run([sys.executable, "-m", "furuta_bringup.cli", "run", "--realtime",
+                          "--scenario", "balance", "--bag", str(bag), "--json"],
+                         capture_output=True, text=True, timeout=240,
+                         env=ros_environment(ros_domain))
+    assert out.returncode == 0, out.stderr[-3000:]
+    run = json.loads(out.stdout)
+    signals, facts = signals_from_bag(read_bag(bag))
+    first = (signals.t[0], signals.theta[0], signals.phi[0], signals.phi_dot[0])
+    print(f"\nfirst state at t = {first[0]:.4f} s: theta {first[1]:.4f}, phi {first[2]:.4f}; "
+          f"caught at {run['catch_time_s']} s")
+    assert run["clock"] == "realtime"
+    assert 0.0 <= signals.t[0] < 0.1
+    assert abs(abs(signals.theta[0]) - np.pi) < 0.01 and abs(signals.phi[0]) < 0.01
+    assert abs(signals.phi_dot[0]) < 0.01
+    assert run["catch_time_s"] is not None and 0.5 < run["catch_time_s"] < 8.0
+    assert facts["sample_period_s"] == pytest.approx(0.01, rel=0.05)
