@@ -19,6 +19,8 @@
 # phi_dot_source: Which signal gives phi_dot one of sensor|diff
 # top_range_rad: Half-width of the top sensor's valid range [rad] range [0.01, 3.14]
 # velocity_cutoff_hz: Cut-off of the differentiation filter [Hz] range [0.1, 1000]
+# stamp_source: What stamps a state (device: the device's sample time on the host's clock, free of transport jitter; arrival: when it arrived) one of device|arrival
+# clock_drift_ppm: Device stamps: the largest drift between the device's clock and the host's [ppm] range [0, 10000]
 # calibration_s: Samples averaged by the offset calibration service (pendulum hanging still) [s] range [0.1, 60]
 # diagnostics_period_s: Period of the /diagnostics report [s] range [0.05, 60]
 furuta_driver:
@@ -44,5 +46,7 @@ furuta_driver:
     phi_dot_source: sensor
     top_range_rad: 0.3
     velocity_cutoff_hz: 30.0
+    stamp_source: device
+    clock_drift_ppm: 200.0
     calibration_s: 2.0
     diagnostics_period_s: 1.0

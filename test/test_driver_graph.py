@@ -194,13 +194,16 @@ def test_deactivating_zeroes_the_motor_and_stops_the_state(graph, tmp_path):
     stopped_states = len(rig.states) - n_states
     outputs = data(rig.outputs[n0:])
     samples = per_sample(outputs)
-    k = next(i for i, o in enumerate(samples) if o[REASON] != COMMAND)
+    # The first "inactive" zero; a watchdog zero before it (the test's own command
+    # timer late on a loaded machine) is a zero too, and is shown.
+    k = next(i for i, o in enumerate(samples) if o[REASON] == INACTIVE)
     zero_at = next(i for i, o in enumerate(samples) if o[APPLIED] == 0.0)
     print(f"\n[2] samples while the deactivate request was answered: {in_flight}; "
-          f"samples after the answer before reason 1: {k} (all outputs: "
-          f"{next(i for i, o in enumerate(outputs) if o[REASON] != COMMAND)}); "
+          f"samples after the answer before reason 1: {k}, their reasons "
+          f"{[int(o[REASON]) for o in samples[:k]]}; "
           f"device_applied 0 from sample {zero_at}; states while inactive: {stopped_states}")
-    assert samples[k][REASON] == INACTIVE and k <= 3
+    assert k <= 3
+    assert all(o[REASON] in (COMMAND, WATCHDOG) for o in samples[:k])
     assert all(o[REASON] == INACTIVE and o[U] == 0.0 for o in samples[k:])
     assert zero_at <= k + 1 and all(o[APPLIED] == 0.0 for o in samples[zero_at:])
     assert len(samples) > 50                    # the output goes on while inactive

@@ -6,7 +6,9 @@ once and keeps it there; *cleanup* closes the device. The motor is driven
 only while active.
 
 A reader thread takes the device's samples as they come (the device sets the
-rate), publishes each as ``/furuta/joint_states`` (stamped on arrival) and
+rate), publishes each as ``/furuta/joint_states`` (stamped with the device's
+sample time mapped onto the host clock, :mod:`furuta_driver.device_clock`,
+or on arrival: ``stamp_source``) and
 answers it with the output: the newest ``/furuta/command`` if the node is
 active, nothing is latched and the command is fresh (the watchdog,
 ``command_timeout_s``), clipped to ``command_limit`` (which parameters can
@@ -43,6 +45,7 @@ from furuta_common.qos import CONTROL_QOS, STATUS_QOS
 from furuta_common.ros_params import NodeParameters
 
 from .calibration import CalibrationError, StateEstimator, hanging_offsets
+from .device_clock import DeviceClock
 from .driver_params import DRIVER_TABLE, calibration_from_values
 from .link import DeviceLink, Sample
 from .transport import TRANSPORTS, TransportError
@@ -71,6 +74,7 @@ class DriverNode(LifecycleNode):
         self._stats = {"watchdog_zeros": 0, "nan_commands": 0, "reconnects": 0,
                        "limited": 0}
         self._calibration: Optional[list] = None
+        self._device_clock = DeviceClock(drift_ppm=self.params["clock_drift_ppm"])
         self._state_pub = None
         # Output and diagnostics are plain publishers: they report in every state.
         self._output_pub = self.create_publisher(Float64MultiArray, topics.DRIVER_OUTPUT,
@@ -95,6 +99,8 @@ class DriverNode(LifecycleNode):
     def _apply(self, estimator: StateEstimator, changed: set) -> None:
         with self._lock:
             self.estimator = estimator
+        if "clock_drift_ppm" in changed:
+            self._device_clock.drift = self.params["clock_drift_ppm"] * 1e-6
 
     # ------------------------------------------------------------- lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -106,6 +112,7 @@ class DriverNode(LifecycleNode):
                                 p["sample_period_s"])
         try:
             info = self._link.connect(p["handshake_timeout_s"])
+            self._device_clock.reset()
         except TransportError as exc:
             self.get_logger().error(f"configure: {exc}")
             self._link = None
@@ -250,6 +257,7 @@ class DriverNode(LifecycleNode):
                     link.connect(p["handshake_timeout_s"])
                     # Connected is not recovered: _silent clears with the first sample.
                     self._stats["reconnects"] += 1
+                    self._device_clock.reset()      # a restarted device counts from 0 again
                     self._last_sample = time.monotonic()
                     self.estimator.reset()
                     self.get_logger().info("device answered the handshake again")
@@ -284,7 +292,11 @@ class DriverNode(LifecycleNode):
         self._silent = False
         if self._calibration is not None:
             self._calibration.append(sample.raw)
-        stamp = self.get_clock().now().nanoseconds
+        # Arrival on the ROS clock: several frames of one read share their receipt.
+        arrival = self.get_clock().now().nanoseconds - int(
+            (time.monotonic() - sample.received) * 1e9)
+        stamp = (self._device_clock.stamp(sample.device_time_us, arrival)
+                 if self.params["stamp_source"] == "device" else arrival)
         with self._lock:
             estimator = self.estimator
         x = estimator.state(stamp * 1e-9, sample.raw)
@@ -353,6 +365,8 @@ class DriverNode(LifecycleNode):
         values["latched"] = self._latched or ""
         values["last_sample_age_s"] = f"{now - self._last_sample:.3f}"
         values["command_age_s"] = f"{now - self._command[1]:.3f}"
+        values["stamp_source"] = self.params["stamp_source"]
+        values["clock_resyncs"] = self._device_clock.resets
         if link is not None:
             values.update(vars(link.decoder.counts))
             values.update(vars(link.counts))

@@ -66,6 +66,11 @@ DRIVER_TABLE = ParamTable(
                   0.01, 3.14),
         ParamSpec("velocity_cutoff_hz", 30.0, "Cut-off of the differentiation filter", "Hz",
                   0.1, 1000.0),
+        ParamSpec("stamp_source", "device", "What stamps a state (device: the device's "
+                  "sample time on the host's clock, free of transport jitter; arrival: when "
+                  "it arrived)", "", choices=("device", "arrival")),
+        ParamSpec("clock_drift_ppm", 200.0, "Device stamps: the largest drift between the "
+                  "device's clock and the host's", "ppm", 0.0, 10000.0),
         ParamSpec("calibration_s", 2.0, "Samples averaged by the offset calibration "
                   "service (pendulum hanging still)", "s", 0.1, 60.0),
         ParamSpec("diagnostics_period_s", 1.0, "Period of the /diagnostics report", "s",
