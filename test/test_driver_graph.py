@@ -184,8 +184,8 @@ def test_deactivating_zeroes_the_motor_and_stops_the_state(graph, tmp_path):
     n_request = len(rig.outputs)
     rig.change(Transition.TRANSITION_DEACTIVATE)
     # Counted from the transition's answer: the driver's part starts when it
-    # handles the request (its own callback group, beside the commands); the
-    # round trip to reach it is the caller's (printed as in_flight).
+    # handles the request; the round trip to reach it (printed as in_flight) is
+    # the caller's, and a loaded machine stretches it (8 samples once on CI).
     n0 = len(rig.outputs)
     in_flight = len(per_sample(data(rig.outputs[n_request:n0])))
     client.spin_for(0.2)

@@ -6,19 +6,16 @@ from typing import Callable, Optional, Sequence
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from .params import ParamError
 
 
-def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, *,
-             threads: int = 1) -> int:
+def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) -> int:
     """Create the node from ``factory`` and spin it until SIGINT, SIGTERM or shutdown.
 
-    ``threads`` > 1 spins a MultiThreadedExecutor, for a node whose callback
-    groups must not wait for each other (the driver's safety services beside
-    its command stream). Start-up errors in the parameters end the process with a one-line reason
+    Start-up errors in the parameters end the process with a one-line reason
     on stderr and exit code 2. The node is destroyed and the context shut
     down on every path.
     """
@@ -27,8 +24,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None, 
     code = 0
     try:
         node = factory()
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else None
-        rclpy.spin(node, executor=executor)
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ParamError, InvalidParameterValueException, InvalidParameterTypeException) as exc:

@@ -32,7 +32,6 @@ from typing import Optional
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -80,12 +79,11 @@ class DriverNode(LifecycleNode):
         self._output_pub = self.create_publisher(Float64MultiArray, topics.DRIVER_OUTPUT,
                                                  STATUS_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        # The command stream has its own callback group (and main() a second
-        # thread): lifecycle transitions, the emergency stop and parameter
-        # changes are then answered at once, not queued behind commands.
+        # One single-threaded executor on purpose: rclpy's MultiThreadedExecutor
+        # (commands in their own callback group) delayed commands so much that
+        # the watchdog cut in and the balance failed (echo p99 70 ms against 40 ms).
         self.create_subscription(Float64MultiArray, topics.COMMAND, self._on_command,
-                                 CONTROL_QOS,
-                                 callback_group=MutuallyExclusiveCallbackGroup())
+                                 CONTROL_QOS)
         self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/calibrate", self._on_calibrate)
@@ -377,7 +375,7 @@ class DriverNode(LifecycleNode):
 
 
 def main(args=None) -> int:
-    return run_node(DriverNode, args, threads=2)
+    return run_node(DriverNode, args)
 
 
 if __name__ == "__main__":
