@@ -325,6 +325,55 @@ def test_the_offset_calibration_finds_the_raw_offset(graph, tmp_path):
     rig.assert_alive()
 
 
+def test_the_upright_calibration_finds_the_top_offset_while_balancing(graph, tmp_path):
+    """A box with +0.2 raw (0.02 rad) on the top sensor: balanced by the controller,
+    ~/calibrate_upright gathers without holding up the commands (no watchdog zero,
+    still balanced) and sets offset[0] ~ 0.2; refused when inactive."""
+    rig = Rig(graph, tmp_path, emulator=["--raw-offset", "theta_top=0.2"], controller=True,
+              driver=["calibration_s:=2.0", "diagnostics_period_s:=0.2"])
+    client = rig.client
+    rig.change(Transition.TRANSITION_CONFIGURE)
+    refused = rig.trigger("calibrate_upright")
+    assert not refused.success and "active" in refused.message
+    rig.change(Transition.TRANSITION_ACTIVATE)
+
+    def balanced():
+        recent = rig.states.since(time.monotonic() - 1.0)
+        return len(recent) > 80 and all(
+            abs(topics.joint_values(m.name, m.position, m.velocity)[0]) < 0.1 for m in recent)
+    client.wait_for(balanced, 30.0, "the pendulum balanced for 1 s")
+    client.spin_for(2.0)                                  # settled on the offset reading
+    n_before = len(rig.outputs)
+    client.spin_for(3.0)
+    before = per_sample(data(rig.outputs[n_before:]))
+    n0 = len(rig.outputs)
+    response = rig.trigger("calibrate_upright")
+    assert response.success, response.message
+
+    # Followed on diagnostics, as a user would: polling the parameter services
+    # back to back would compete with the commands for the driver's executor.
+    def reported():
+        return rig.diagnostics and diag_values(rig.diagnostics[-1]).get(
+            "upright_calibration", "").startswith(("theta_top offset", "refused"))
+    client.wait_for(reported, 10.0, "the upright calibration's outcome on diagnostics")
+    client.spin_for(1.0)
+    found = client.get_parameters(NODE, ["calibration.offset"])["calibration.offset"][0]
+    during = per_sample(data(rig.outputs[n0:]))
+    thetas = [topics.joint_values(m.name, m.position, m.velocity)[0]
+              for m in rig.states.since(time.monotonic() - 0.5)]
+    status = diag_values(rig.diagnostics[-1]).get("upright_calibration")
+    print(f"\n[5b] calibrate_upright: {response.message!r}; offset[0] {found:.5f} raw "
+          f"(injected 0.2); outputs meanwhile {len(during)}, reasons "
+          f"{sorted({int(o[REASON]) for o in during})} at "
+          f"{[i for i, o in enumerate(during) if o[REASON] != COMMAND]}; in 3 s before: "
+          f"{[i for i, o in enumerate(before) if o[REASON] != COMMAND]}; "
+          f"diagnostics {status!r}")
+    assert found == pytest.approx(0.2, abs=0.005)
+    assert len(during) > 250 and all(o[REASON] == COMMAND for o in during)
+    assert thetas and max(abs(th) for th in thetas) < 0.1
+    rig.assert_alive()
+
+
 # --------------------------------------------------------------------- 6
 def test_the_command_limit_clips_live_and_cannot_exceed_the_hardware_maximum(graph,
                                                                              tmp_path):

@@ -160,8 +160,23 @@ def test_the_upright_offset_is_the_mean_top_reading_while_balancing():
     rng = np.random.default_rng(2)
     cal = calibration_from_values(DRIVER_TABLE.resolve({}))
     true_theta = 0.004 * np.sin(np.linspace(0, 40 * math.pi, 4000))     # whole periods
-    raw = true_theta / cal.scale[0] + 0.083 + rng.normal(0, 0.002, true_theta.size)
-    assert upright_offset(cal, raw) == pytest.approx(0.083, abs=2e-4)
+    top = true_theta / cal.scale[0] + 0.083 + rng.normal(0, 0.002, true_theta.size)
+    raw = np.zeros((top.size, 6))
+    raw[:, 0] = top
+    offset, sd = upright_offset(cal, raw)
+    assert offset == pytest.approx(0.083, abs=2e-4)
+    # Noise sd 0.002 raw over 4000 samples, plus the oscillation (0.04 raw amplitude).
+    assert sd == pytest.approx(math.sqrt(0.002 ** 2 + 0.04 ** 2 / 2) / math.sqrt(4000), rel=0.1)
+
+
+def test_the_upright_offset_refuses_a_pendulum_that_was_not_balanced():
+    cal = calibration_from_values(DRIVER_TABLE.resolve({}))
+    raw = np.zeros((100, 6))
+    raw[60:, 0] = 0.5 / cal.scale[0]           # 0.5 rad: beyond the top range (0.3)
+    with pytest.raises(CalibrationError, match="read 0.500 rad, outside its range"):
+        upright_offset(cal, raw)
+    with pytest.raises(CalibrationError, match="at least 10"):
+        upright_offset(cal, raw[:5])
 
 
 def test_a_command_limit_above_the_hardware_maximum_is_refused():

@@ -204,9 +204,28 @@ def hanging_offsets(calibration: Calibration, raw: np.ndarray,
     return tuple(offset)
 
 
-def upright_offset(calibration: Calibration, theta_top_raw: np.ndarray) -> float:
-    """The top sensor's offset from its raw readings while balancing (mean true angle 0)."""
-    values = np.asarray(theta_top_raw, float)
-    if values.size < 10:
-        raise CalibrationError("the upright offset needs at least 10 samples while balancing")
-    return float(np.mean(values))
+def upright_offset(calibration: Calibration, raw: np.ndarray) -> tuple[float, float]:
+    """The top sensor's raw offset from samples taken while balancing, and its uncertainty.
+
+    ``raw`` holds samples (rows of six raw values) taken while the pendulum
+    is balanced. Over a window in which the arm does not accelerate on
+    average, the pendulum's mean true angle is upright, so the mean raw top
+    reading is the offset. Returns ``(offset, sd)``, both in raw units,
+    ``sd`` the standard deviation of the mean (samples taken as independent:
+    a slow oscillation makes it optimistic; take whole periods). Raises
+    :class:`CalibrationError` with fewer than 10 samples or if the top
+    sensor, as calibrated, read outside ``top_range`` (the pendulum was not
+    balanced, or the old offset is far off).
+    """
+    raw = np.asarray(raw, float)
+    if raw.ndim != 2 or raw.shape[1] != 6 or raw.shape[0] < 10:
+        raise CalibrationError(f"the upright offset needs at least 10 samples of 6 signals "
+                               f"while balancing, got {raw.shape}")
+    top = CHANNELS.index("theta_top")
+    theta = calibration.physical(raw)[:, top]
+    worst = float(np.max(np.abs(theta)))
+    if worst > calibration.top_range:
+        raise CalibrationError(f"the top sensor read {worst:.3f} rad, outside its range "
+                               f"{calibration.top_range} rad: balance the pendulum first")
+    values = raw[:, top]
+    return float(np.mean(values)), float(np.std(values, ddof=1) / math.sqrt(values.size))

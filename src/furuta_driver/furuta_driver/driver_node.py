@@ -19,7 +19,9 @@ sample of delay. A non-finite command gives zero and never reaches the wire.
 Latches (zero output until ``~/reset``): the arm beyond ``arm_angle_limit``
 and ``~/emergency_stop``. ``~/calibrate`` (inactive only) averages
 ``calibration_s`` of samples of the pendulum hanging still and sets the
-offsets. A device that sends nothing for ``device_timeout_s`` is reported
+offsets; ``~/calibrate_upright`` (active, balancing) gathers ``calibration_s``
+of samples without holding up the commands and then sets the top sensor's
+offset to its mean reading. A device that sends nothing for ``device_timeout_s`` is reported
 on ``/diagnostics``, gets zero output, and is reconnected every
 ``reconnect_period_s``; corrupt frames are counted and dropped.
 """
@@ -43,7 +45,7 @@ from furuta_common.node_main import run_node
 from furuta_common.qos import CONTROL_QOS, STATUS_QOS
 from furuta_common.ros_params import NodeParameters
 
-from .calibration import CalibrationError, StateEstimator, hanging_offsets
+from .calibration import CalibrationError, StateEstimator, hanging_offsets, upright_offset
 from .device_clock import DeviceClock
 from .driver_params import DRIVER_TABLE, calibration_from_values
 from .link import DeviceLink, Sample
@@ -73,6 +75,14 @@ class DriverNode(LifecycleNode):
         self._stats = {"watchdog_zeros": 0, "nan_commands": 0, "reconnects": 0,
                        "limited": 0}
         self._calibration: Optional[list] = None
+        # ~/calibrate_upright: raw samples gathered by the device thread while
+        # balancing, the outcome for the executor to apply, and what it says.
+        self._upright: Optional[list] = None
+        self._upright_outcome: Optional[tuple] = None
+        self._upright_status = "not run"
+        # The device thread wakes the executor with this once the outcome is in
+        # (a fast polling timer was seen to delay the command callbacks).
+        self._upright_done = self.create_guard_condition(self._finish_upright)
         self._device_clock = DeviceClock(drift_ppm=self.params["clock_drift_ppm"])
         self._state_pub = None
         # Output and diagnostics are plain publishers: they report in every state.
@@ -87,6 +97,7 @@ class DriverNode(LifecycleNode):
         self.create_service(Trigger, "~/emergency_stop", self._on_estop)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/calibrate", self._on_calibrate)
+        self.create_service(Trigger, "~/calibrate_upright", self._on_calibrate_upright)
         self._diag_timer = self.create_timer(self.params["diagnostics_period_s"],
                                              self._publish_diagnostics)
 
@@ -290,6 +301,8 @@ class DriverNode(LifecycleNode):
         self._silent = False
         if self._calibration is not None:
             self._calibration.append(sample.raw)
+        if self._upright is not None:
+            self._gather_upright(sample.raw)
         # Arrival on the ROS clock: several frames of one read share their receipt.
         arrival = self.get_clock().now().nanoseconds - int(
             (time.monotonic() - sample.received) * 1e9)
@@ -345,6 +358,65 @@ class DriverNode(LifecycleNode):
         return response
 
     # ----------------------------------------------------------- diagnostics
+    def _on_calibrate_upright(self, request, response):
+        # Gathering must not block this executor: it is the one that takes the
+        # controller's commands while the pendulum is balanced.
+        if not self._active or self._latched or self._upright is not None:
+            response.success = False
+            response.message = ("calibrate_upright only while active and balancing, not "
+                                "latched, one at a time")
+            return response
+        if self.params["theta_source"] == "360":
+            response.success = False
+            response.message = "theta_source is 360: the top sensor does not feed theta"
+            return response
+        self._upright_outcome = None
+        self._upright = []
+        self._upright_status = "gathering"
+        response.success = True
+        response.message = (f"gathering {self.params['calibration_s']} s while balancing; "
+                            "calibration.offset[0] is set when done (log, /diagnostics "
+                            "'upright_calibration')")
+        return response
+
+    def _gather_upright(self, raw: tuple) -> None:
+        """Device thread: one more sample; the outcome once the window is full or spoilt."""
+        self._upright.append(raw)
+        needed = max(10, round(self.params["calibration_s"] / self.params["sample_period_s"]))
+        if not self._active or self._latched:
+            outcome = CalibrationError("the driver left active balancing while gathering")
+        elif len(self._upright) >= needed:
+            try:
+                outcome = upright_offset(self.estimator.calibration, np.array(self._upright))
+            except CalibrationError as exc:
+                outcome = exc
+        else:
+            return
+        self._upright, self._upright_outcome = None, outcome
+        self._upright_done.trigger()
+
+    def _finish_upright(self) -> None:
+        outcome = self._upright_outcome
+        if outcome is None:
+            return
+        self._upright_outcome = None
+        if isinstance(outcome, CalibrationError):
+            self._upright_status = f"refused: {outcome}"
+            self.get_logger().error(f"calibrate_upright: {outcome}")
+            return
+        offset, sd = outcome
+        offsets = list(self.params["calibration.offset"])
+        old, offsets[0] = offsets[0], offset
+        result = self.set_parameters([Parameter("calibration.offset",
+                                                Parameter.Type.DOUBLE_ARRAY, offsets)])[0]
+        if result.successful:
+            self._upright_status = (f"theta_top offset {offset:.6g} raw (sd {sd:.2g}; was "
+                                    f"{old:.6g})")
+            self.get_logger().info(f"calibrate_upright: {self._upright_status}")
+        else:
+            self._upright_status = f"refused: {result.reason}"
+            self.get_logger().error(f"calibrate_upright: {result.reason}")
+
     def _publish_diagnostics(self) -> None:
         link = self._link
         now = time.monotonic()
@@ -365,6 +437,7 @@ class DriverNode(LifecycleNode):
         values["command_age_s"] = f"{now - self._command[1]:.3f}"
         values["stamp_source"] = self.params["stamp_source"]
         values["clock_resyncs"] = self._device_clock.resets
+        values["upright_calibration"] = self._upright_status
         if link is not None:
             values.update(vars(link.decoder.counts))
             values.update(vars(link.counts))
