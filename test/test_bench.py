@@ -39,3 +39,24 @@ def test_bench_refuses_bad_periods():
     assert out.returncode == 1
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "--periods" in lines[0]
+
+
+def test_grid_lateness_is_measured_from_the_grid_not_from_a_late_sample():
+    """A 5 ms grid with small jitter, one stamp 3.1 ms late (over half a period), one
+    tick skipped and a slightly fast timer: lateness is the jitter, the late stamp is
+    3.1 ms late (it once made every other one look 2.4 ms late), one skipped tick."""
+    import numpy as np
+    from furuta_bringup.bench import grid_lateness
+    rng = np.random.default_rng(0)
+    h = 0.005 * (1 - 2e-5)
+    ticks = np.delete(np.arange(1000), 700)                 # tick 700 skipped
+    jitter = rng.uniform(0.0, 2e-4, ticks.size)
+    jitter[300] = 3.1e-3
+    stamps = 1234.5 + ticks * h + jitter
+    lateness, period, skipped = grid_lateness(stamps, 0.005)
+    assert period == pytest.approx(h, rel=1e-6)
+    assert skipped == 1
+    assert lateness[300] == pytest.approx(3.1e-3, abs=3e-5)
+    others = np.delete(lateness, 300)
+    assert np.all(others >= 0) and np.max(np.abs(others - np.delete(jitter, 300)
+                                                 + jitter.min())) < 3e-5

@@ -5,9 +5,11 @@ controller, and a probe node takes every state and command for the given
 seconds. For each sample:
 
 * *lateness*: its stamp (the plant's timer callback, after the integration
-  step) minus its place on the timer's grid (the straight line through the
-  stamps, so a slightly different timer rate is not counted; its earliest
-  sample is 0), so a late wake-up or a slow step shows; median, p99, max;
+  step) minus the latest point of the timer's grid at or before it
+  (:func:`grid_lateness`), so a late wake-up or a slow step shows; median,
+  p99, max; a callback more than a period late cannot be told from a later
+  tick and counts from that one (the timer skips the ticks it missed:
+  ``skipped_ticks``);
 * *echo*: the command answering it (``data[1]`` is the state's stamp)
   arrived at the probe this long after the stamp: state out, through the
   controller, command back; a *deadline miss* is an echo longer than the
@@ -43,6 +45,30 @@ def _quantiles(values_s: np.ndarray) -> dict:
     us = np.asarray(values_s) * 1e6
     return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
             "max_us": float(np.max(us))}
+
+
+def grid_lateness(stamps_s: np.ndarray, period_s: float) -> tuple[np.ndarray, float, int]:
+    """Each stamp's lateness (s) behind a fixed grid, the grid's period (s), skipped ticks.
+
+    The grid's rate is the straight line through the stamps numbered by
+    rounding (a timer's rate may differ slightly from ``period_s``: a drift,
+    not a latency). Its phase is not the line's: lateness is never
+    negative, so the grid sits at the stamp phase from which the stamps are
+    least late on average (on the circle of phases). Numbering by rounding alone
+    puts a stamp more than half a period late on the next tick, where it
+    looks early, and made every other stamp look late by that much.
+    """
+    stamps = np.asarray(stamps_s, float)
+    k = np.round((stamps - stamps[0]) / period_s)
+    slope, intercept = np.polyfit(k, stamps, 1)
+    phase = np.mod(stamps - intercept, slope)
+    candidates = np.unique(np.floor(phase * 1e6) / 1e6)     # 1 us apart is close enough
+    mean_late = [np.mean(np.mod(phase - c, slope)) for c in candidates]
+    start = candidates[int(np.argmin(mean_late))]
+    lateness = np.mod(stamps - intercept - start, slope)
+    ticks = np.round((stamps - lateness - stamps[0] + lateness[0]) / slope)
+    skipped = int(np.sum(np.maximum(np.diff(ticks) - 1, 0)))
+    return lateness, float(slope), skipped
 
 
 def sleep_loop_lateness(period_s: float, seconds: float) -> np.ndarray:
@@ -102,16 +128,10 @@ def loop_latency(period_s: float, seconds: float, work: Path, env: dict) -> dict
         if client is not None:
             client.close()
         group.stop()
-    stamps = np.array(states)
-    k = np.round((stamps - stamps[0]) / period_s)
-    # The timer's own rate may differ slightly from the period (a drift, not a
-    # latency): lateness is measured from the best straight line through k.
-    slope, intercept = np.polyfit(k, stamps, 1)
-    lateness = stamps - (intercept + slope * k)
-    lateness -= lateness.min()
+    lateness, measured_period, skipped = grid_lateness(np.array(states), period_s)
     echo = np.array(echoes)
-    out = {"period_s": period_s, "samples": int(stamps.size), **_quantiles(lateness),
-           "measured_period_s": float(slope),
+    out = {"period_s": period_s, "samples": int(lateness.size), **_quantiles(lateness),
+           "measured_period_s": measured_period, "skipped_ticks": skipped,
            "deadline_misses": int(np.sum(echo > period_s)),
            "echo_median_us": float(np.median(echo) * 1e6),
            "echo_p99_us": float(np.percentile(echo, 99) * 1e6)}
