@@ -21,9 +21,10 @@ and ``~/emergency_stop``. ``~/calibrate`` (inactive only) averages
 ``calibration_s`` of samples of the pendulum hanging still and sets the
 offsets; ``~/calibrate_upright`` (active, balancing) gathers ``calibration_s``
 of samples without holding up the commands and then sets the top sensor's
-offset to its mean reading. A device that sends nothing for ``device_timeout_s`` is reported
-on ``/diagnostics``, gets zero output, and is reconnected every
-``reconnect_period_s``; corrupt frames are counted and dropped.
+offset to its mean reading. A device that sends nothing for
+``device_timeout_s`` is reported on ``/diagnostics``, gets zero output, and
+is reconnected every ``reconnect_period_s``; corrupt frames are counted and
+dropped.
 """
 from __future__ import annotations
 
@@ -357,7 +358,6 @@ class DriverNode(LifecycleNode):
                             f"{len(raw)} samples" if response.success else result[0].reason)
         return response
 
-    # ----------------------------------------------------------- diagnostics
     def _on_calibrate_upright(self, request, response):
         # Gathering must not block this executor: it is the one that takes the
         # controller's commands while the pendulum is balanced.
@@ -417,6 +417,7 @@ class DriverNode(LifecycleNode):
             self._upright_status = f"refused: {result.reason}"
             self.get_logger().error(f"calibrate_upright: {result.reason}")
 
+    # ----------------------------------------------------------- diagnostics
     def _publish_diagnostics(self) -> None:
         link = self._link
         now = time.monotonic()
