@@ -401,13 +401,7 @@ TOLERANCE = {
 }
 
 
-@pytest.mark.parametrize("effect", [
-    pytest.param(e, marks=pytest.mark.xfail(
-        strict=True, reason="known shortfall: the stiction level comes out 3-5 % low "
-        "(0.0427-0.0436 against 0.045) and its standard deviation, from the force model's "
-        "Jacobian, does not cover that bias (5-7.5 of them); the refinement with the "
-        "simulator stops before the simulator's optimum")) if e == "stiction_arm" else e
-    for e in (*SINGLES, *PAIR_NAMES) if e != NONE])
+@pytest.mark.parametrize("effect", [e for e in (*SINGLES, *PAIR_NAMES) if e != NONE])
 def test_fitted_parameters_are_close_to_the_truth(sweep, effect):
     """A right verdict's parameters are within TOLERANCE of the truth plant's.
 

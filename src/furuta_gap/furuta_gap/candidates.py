@@ -38,6 +38,10 @@ class Candidate:
         ``scales`` carries the data's typical command and velocities.
     integer : bool
         The single key takes whole values and is searched on a grid.
+    simulator_fit : bool
+        The force model is only a first-order picture of the effect
+        (stick-slip): its keys are polished on the simulator itself
+        (:meth:`furuta_gap.search.EffectSearch.polish`).
     """
 
     name: str
@@ -45,6 +49,7 @@ class Candidate:
     bounds: tuple[tuple[float, float], ...]
     starts: Callable[[Mapping, Mapping], Sequence[tuple[float, ...]]]
     integer: bool = False
+    simulator_fit: bool = False
 
     @property
     def size(self) -> int:
@@ -89,7 +94,8 @@ CANDIDATES: tuple[Candidate, ...] = (
     Candidate("friction_offset_arm", ("arm_friction.offset",), ((-1.0, 1.0),),
               _one("arm_friction.offset", 0.002, -0.002)),
     Candidate("stiction_arm", ("arm_friction.stiction", "arm_friction.stribeck_velocity"),
-              ((0.0, 1.0), (1e-4, _MAX_STRIBECK)), _stiction("arm_friction.")),
+              ((0.0, 1.0), (1e-4, _MAX_STRIBECK)), _stiction("arm_friction."),
+              simulator_fit=True),
     Candidate("coulomb_pendulum", ("pendulum_friction.coulomb",), ((0.0, 1.0),),
               _one("pendulum_friction.coulomb", 1e-4, 1e-3)),
     Candidate("viscous_pendulum", ("pendulum_friction.viscous",), ((0.0, 1.0),),

@@ -109,7 +109,7 @@ def fit(candidates: Sequence[Candidate], base: Mapping, nominal_force: np.ndarra
     parameters = {k: values[k] for c in candidates for k in c.keys}
     std = {k: None for k in parameters}
     if solution is not None:
-        std.update(_std(keys, solution))
+        std.update(jacobian_std(keys, solution))
     return Fit(tuple(candidates), values, parameters, std, 2.0 * cost)
 
 
@@ -119,7 +119,13 @@ def _starts(c: Candidate, base: Mapping, scales: Mapping, anchored) -> list:
     return list(c.starts(base, scales))
 
 
-def _std(keys: Sequence[str], solution) -> dict:
+def jacobian_std(keys: Sequence[str], solution) -> dict:
+    """Standard deviations of ``keys`` from a ``least_squares`` solution's Jacobian.
+
+    Inflated by the residual's autocorrelation (rows alternate the two
+    channels); a key whose variance is not estimable is None, and a
+    singular Jacobian gives an empty mapping.
+    """
     jac = solution.jac
     dof = max(jac.shape[0] - jac.shape[1], 1)
     s2 = 2.0 * solution.cost / dof

@@ -20,15 +20,23 @@ from dataclasses import dataclass
 from typing import Callable, Mapping, Optional
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from .candidates import CANDIDATES
-from .fit import Fit, fit, predicted_change
+from .fit import Fit, fit, jacobian_std, predicted_change
 from .model import Context, joint_forces, one_step, with_values
 from .stats import gap_share, variance_inflation
 
 #: Largest number of training intervals a fit uses (evenly spread); beyond it
 #: the parameters do not get better, only slower.
 MAX_FIT_INTERVALS = 15000
+
+#: Most training intervals the simulator polish uses (evenly spread): each of
+#: its evaluations is a simulator pass.
+MAX_POLISH_INTERVALS = 4000
+
+#: Simulator passes the polish may take (finite differences included).
+POLISH_EVALUATIONS = 40
 
 _EQUIVALENT_SIGMA = 2.0
 
@@ -188,7 +196,41 @@ class EffectSearch:
             if trial.total >= s.total * (1.0 - 1e-4):
                 break
             s = trial
-        return s
+        return self.polish(s)
+
+    def polish(self, s: Scored) -> Scored:
+        """Fit the keys the force model only sketches (``simulator_fit``) on the simulator.
+
+        Bounded least squares of the training part's one-step simulator
+        residual (finite-difference Jacobian, at most ``POLISH_EVALUATIONS``
+        passes on ``MAX_POLISH_INTERVALS`` intervals), the other keys held;
+        their standard deviations then come from the simulator's Jacobian.
+        Kept if the held-out simulator score is better.
+        """
+        polished = [c for c in s.fit.candidates if c.simulator_fit]
+        if not polished:
+            return s
+        keys = [k for c in polished for k in c.keys]
+        low = np.array([b[0] for c in polished for b in c.bounds], float)
+        high = np.array([b[1] for c in polished for b in c.bounds], float)
+        m = self.ctx_train.k.size
+        rows = np.linspace(0, m - 1, min(m, MAX_POLISH_INTERVALS)).astype(int)
+        ctx, w = self.ctx_train.subset(rows), self._w_train[rows]
+
+        def weighted(theta: np.ndarray) -> np.ndarray:
+            return (one_step(with_values(s.fit.values, dict(zip(keys, theta))), ctx)
+                    * w).ravel()
+
+        self.progress(f"gap: polishing {s.fit.name} on the simulator")
+        x0 = np.clip([s.fit.values[k] for k in keys], low, high)
+        solution = least_squares(weighted, x0, bounds=(low, high), x_scale="jac",
+                                 diff_step=1e-3, max_nfev=POLISH_EVALUATIONS, method="trf")
+        values = with_values(s.fit.values, dict(zip(keys, solution.x)))
+        f = Fit(s.fit.candidates, values, {**s.fit.parameters, **{k: values[k] for k in keys}},
+                {**s.fit.std, **{k: None for k in keys}, **jacobian_std(keys, solution)},
+                2.0 * float(solution.cost))
+        trial = self.sim_score(f)
+        return trial if trial.total < s.total else s
 
     def prune(self, chosen: Scored, *, min_sigma: float, min_reduction: float) -> Scored:
         """Drop effects of a combination that the others make redundant.
