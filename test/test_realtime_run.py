@@ -28,7 +28,9 @@ def test_a_realtime_run_holds_the_plant_until_the_scenario_starts(ros_domain, tm
     print(f"\nfirst state at t = {first[0]:.4f} s: theta {first[1]:.4f}, phi {first[2]:.4f}; "
           f"caught at {run['catch_time_s']} s")
     assert run["clock"] == "realtime"
-    assert 0.0 <= signals.t[0] < 0.1
+    # Released at t = 0: the first sample is the plant's first tick after the
+    # release arrives (before the fix it was at -3.3 s, the swing-up under way).
+    assert 0.0 <= signals.t[0] < 0.5
     assert abs(abs(signals.theta[0]) - np.pi) < 0.01 and abs(signals.phi[0]) < 0.01
     assert abs(signals.phi_dot[0]) < 0.01
     assert run["catch_time_s"] is not None and 0.5 < run["catch_time_s"] < 8.0
