@@ -76,6 +76,12 @@ class RunOptions:
         return [self.plant_node, CONTROLLER_NODE, ESTIMATOR_NODE]
 
     @property
+    def records_states(self) -> bool:
+        """A bag is recorded and it holds the state topic."""
+        return self.bag_path is not None and (self.record_topics is None
+                                              or topics.JOINT_STATES in self.record_topics)
+
+    @property
     def device_path(self) -> str:
         """The port the driver opens: the user's, or the emulator's pty link."""
         return self.device or str(self.run_dir / "device")
@@ -156,9 +162,7 @@ def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
         if options.plant == "driver":
             client.wait_for_nodes([DRIVER_NODE], timeout_s=60.0)
             _driver_transition(client, Transition.TRANSITION_CONFIGURE, "configure")
-        _wait_for_graph(client, group, options.nodes, recording=options.bag_path is not None
-                        and (options.record_topics is None
-                             or topics.JOINT_STATES in options.record_topics))
+        _wait_for_graph(client, group, options.nodes, recording=options.records_states)
         if options.plant == "driver":
             # Active (states out, motor driven) only now, so the run starts at t = 0.
             _driver_transition(client, Transition.TRANSITION_ACTIVATE, "activate")
@@ -172,23 +176,26 @@ def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
             if not options.lockstep:
                 # In real time the plant (or the rig) streams on: stop the sources
                 # first, so that the recorder's count comes to rest.
-                group.stop(names=list(options.nodes))
-                group.stop(names=[EMULATOR])
+                _stop_sources(group, options)
             _drain_recorder(client, group, collected, _expected_states(options, values))
     except GraphError as exc:
         raise CliError(f"{exc}{_logs(group)}") from None
     finally:
         if client is not None:
             client.close()
-        # The nodes first (the driver sends zero as it stops), the emulator, then
-        # the recorder last, with time to close and merge its bag.
-        group.stop(names=list(options.nodes))
-        group.stop(names=[EMULATOR])
+        # The recorder last, with time to close and merge its bag.
+        _stop_sources(group, options)
         group.stop(grace_s=60.0)
     facts = {"wall_time_s": wall, "play_wall_s": play_wall,
              "realtime_factor": options.scenario.duration_s / wall if wall > 0 else None,
              "params_file": str(params_file)}
     return facts, values
+
+
+def _stop_sources(group: ProcessGroup, options: RunOptions) -> None:
+    """The nodes first (the driver sends zero as it stops), then the emulator."""
+    group.stop(names=list(options.nodes))
+    group.stop(names=[EMULATOR])
 
 
 def _expected_states(options: RunOptions, values: dict) -> Optional[int]:
@@ -197,8 +204,7 @@ def _expected_states(options: RunOptions, values: dict) -> Optional[int]:
     It publishes sample k at t = k h for every t before the last hold, the
     scenario's end; the recorder must have them all before it is stopped.
     """
-    if not options.lockstep or options.plant != "sim" or (
-            options.record_topics is not None and topics.JOINT_STATES not in options.record_topics):
+    if not options.lockstep or options.plant != "sim" or not options.records_states:
         return None
     h = float(values[PLANT_NODE]["sample_period_s"])
     return int(math.ceil((options.scenario.duration_s - 1e-6) / h))

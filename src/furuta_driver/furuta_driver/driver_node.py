@@ -128,7 +128,8 @@ class DriverNode(LifecycleNode):
             self._link = None
             return TransitionCallbackReturn.FAILURE
         self.get_logger().info(f"device {p['device']}: id 0x{info.device_id:04x}, protocol "
-                               f"{info.version}, {info.period_s * 1e3:.1f} ms")
+                               f"{info.version}, {info.period_s * 1e3:.1f} ms, output limit "
+                               f"{info.output_limit_raw:g} raw")
         # Best effort, depth 10: the state is the control loop's input, a late
         # sample is worth less than the next one (as the simulated plant).
         self._state_pub = self.create_lifecycle_publisher(JointState, topics.JOINT_STATES,
@@ -351,12 +352,17 @@ class DriverNode(LifecycleNode):
         except CalibrationError as exc:
             response.success, response.message = False, str(exc)
             return response
-        result = self.set_parameters([Parameter("calibration.offset",
-                                                Parameter.Type.DOUBLE_ARRAY, list(offsets))])
-        response.success = result[0].successful
+        response.success, reason = self._set_offsets(offsets)
         response.message = (f"offsets {', '.join(f'{v:.6g}' for v in offsets)} from "
-                            f"{len(raw)} samples" if response.success else result[0].reason)
+                            f"{len(raw)} samples" if response.success else reason)
         return response
+
+    def _set_offsets(self, offsets) -> tuple[bool, str]:
+        """Set ``calibration.offset`` through the parameter table's checks: (ok, reason)."""
+        result = self.set_parameters([Parameter("calibration.offset",
+                                                Parameter.Type.DOUBLE_ARRAY,
+                                                [float(v) for v in offsets])])[0]
+        return result.successful, result.reason
 
     def _on_calibrate_upright(self, request, response):
         # Gathering must not block this executor: it is the one that takes the
@@ -407,15 +413,14 @@ class DriverNode(LifecycleNode):
         offset, sd = outcome
         offsets = list(self.params["calibration.offset"])
         old, offsets[0] = offsets[0], offset
-        result = self.set_parameters([Parameter("calibration.offset",
-                                                Parameter.Type.DOUBLE_ARRAY, offsets)])[0]
-        if result.successful:
+        ok, reason = self._set_offsets(offsets)
+        if ok:
             self._upright_status = (f"theta_top offset {offset:.6g} raw (sd {sd:.2g}; was "
                                     f"{old:.6g})")
             self.get_logger().info(f"calibrate_upright: {self._upright_status}")
         else:
-            self._upright_status = f"refused: {result.reason}"
-            self.get_logger().error(f"calibrate_upright: {result.reason}")
+            self._upright_status = f"refused: {reason}"
+            self.get_logger().error(f"calibrate_upright: {reason}")
 
     # ----------------------------------------------------------- diagnostics
     def _publish_diagnostics(self) -> None:

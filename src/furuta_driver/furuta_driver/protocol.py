@@ -65,7 +65,6 @@ PAYLOADS = {
 }
 
 ENABLE = 0x01
-DEVICE_STOP = 0x02
 
 
 class ProtocolError(ValueError):

@@ -77,8 +77,7 @@ def fit(candidates: Sequence[Candidate], base: Mapping, nominal_force: np.ndarra
     continuous = [c for c in candidates if not c.integer]
     grids = [c for c in candidates if c.integer]
     keys = [k for c in continuous for k in c.keys]
-    low = np.array([b[0] for c in continuous for b in c.bounds], float)
-    high = np.array([b[1] for c in continuous for b in c.bounds], float)
+    low, high = bounds_of(continuous)
     starts = [tuple(itertools.chain(*combo))
               for combo in itertools.product(*(_starts(c, base, scales, anchored) for c in continuous))]
     grid_axes = [[int(base[c.keys[0]])] if c in anchored
@@ -111,6 +110,12 @@ def fit(candidates: Sequence[Candidate], base: Mapping, nominal_force: np.ndarra
     if solution is not None:
         std.update(jacobian_std(keys, solution))
     return Fit(tuple(candidates), values, parameters, std, 2.0 * cost)
+
+
+def bounds_of(candidates: Sequence[Candidate]) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds of the candidates' keys, in key order."""
+    bounds = [b for c in candidates for b in c.bounds]
+    return np.array([b[0] for b in bounds], float), np.array([b[1] for b in bounds], float)
 
 
 def _starts(c: Candidate, base: Mapping, scales: Mapping, anchored) -> list:

@@ -23,7 +23,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .candidates import CANDIDATES
-from .fit import Fit, fit, jacobian_std, predicted_change
+from .fit import Fit, bounds_of, fit, jacobian_std, predicted_change
 from .model import Context, joint_forces, one_step, with_values
 from .stats import gap_share, variance_inflation
 
@@ -211,8 +211,7 @@ class EffectSearch:
         if not polished:
             return s
         keys = [k for c in polished for k in c.keys]
-        low = np.array([b[0] for c in polished for b in c.bounds], float)
-        high = np.array([b[1] for c in polished for b in c.bounds], float)
+        low, high = bounds_of(polished)
         m = self.ctx_train.k.size
         rows = np.linspace(0, m - 1, min(m, MAX_POLISH_INTERVALS)).astype(int)
         ctx, w = self.ctx_train.subset(rows), self._w_train[rows]
