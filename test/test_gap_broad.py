@@ -31,8 +31,41 @@ def test_a_small_change_is_no_cause():
 def test_a_large_change_within_its_spread_is_no_cause():
     # 5 % off but at 2 sd: not a change the data show.
     report = _report(a=(0.95, 0.025))
-    assert broad.largest_change(report) == 0.0
+    assert broad.largest_change(report) == ("", 0.0)
     assert broad.refusal(25.0, report, min_sigma=10.0, min_change=0.03)
+
+
+def _with_covariance(report, sd_log, correlation):
+    """``report`` with a log covariance: each sd_log, every pair correlated alike."""
+    report["log_covariance"] = [[sd_log ** 2 * (1.0 if i == j else correlation)
+                                 for j in range(4)] for i in range(4)]
+    return report
+
+
+def test_a_ratio_the_data_fix_is_a_material_change():
+    # Jp x1.15 on identify: a 1.051 +- 0.023 alone (2.2 sd), d 1.000 +- 0.022,
+    # but a and d move together, so a/d is known far better than either.
+    report = _with_covariance(_report(a=(1.051, 0.023), c=(1.0, 0.022), d=(1.0, 0.022)),
+                              0.022, 0.99)
+    name, change = broad.largest_change(report)
+    assert name in ("a/b", "a/c", "a/d") and abs(change - 0.051) < 1e-9
+    assert broad.refusal(41.0, report, min_sigma=10.0, min_change=0.03) is None
+
+
+def test_a_ratio_within_its_spread_is_no_cause():
+    # The same sizes with independent errors: a/d's sd is sqrt(2) x 2.2 %.
+    report = _with_covariance(_report(a=(1.051, 0.023), c=(1.0, 0.022), d=(1.0, 0.022)),
+                              0.022, 0.0)
+    assert broad.largest_change(report) == ("", 0.0)
+    why = broad.refusal(41.0, report, min_sigma=10.0, min_change=0.03)
+    assert why and "materially" in why
+
+
+def test_ratio_sds_follow_the_covariance():
+    report = _with_covariance(_report(a=(1.1, 0.02), b=(1.0, 0.02)), 0.02, 0.5)
+    spread = {name: sd for name, _, sd in broad.changes(report)}
+    # var(log a - log b) = 2 s^2 (1 - rho) = s^2 here.
+    assert abs(spread["a/b"] - 1.1 * 0.02) < 1e-12
 
 
 def test_loose_inertias_are_named():

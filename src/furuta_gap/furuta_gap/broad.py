@@ -11,14 +11,20 @@ it from naming what the noise or another effect's small misfit made:
   case, four sensor pipelines, three seeds): 7.7-8.0 sigma with Gaussian
   noise on every state in the balancing ``gap`` scenario, at most 2.6 sigma
   with encoders, at most 1.4 sigma on the ``identify`` experiment;
-* it must change an inertia materially: some one of a, b, c, d by at least
-  ``min_change`` (3 %) and by three standard deviations. The noise-driven
-  fits above move a, c, d by about 2 % (1.5 sd); a rig's masses and
+* it must change an inertia materially: one of a, b, c, d, or the ratio of
+  two of them, by at least ``min_change`` (3 %) and by three standard
+  deviations. A ratio counts because the data often fix it far better than
+  either part: a free decay fixes a/d (the pendulum's frequency) to a
+  fraction of a percent while a and d alone are known to 2 % (Jp x1.15 on
+  ``identify``: a 1.051 +- 0.023, only 2.2 sd, at a 41-sigma gain). The
+  noise-driven fits above move a, c, d by about 2 %; a rig's masses and
   inertias are uncertain by 5-30 %, and a correction under 3 % names no
   cause a user would act on.
 """
 from __future__ import annotations
 
+import math
+from itertools import combinations
 from typing import Optional
 
 #: A rigid_body fit whose a, b, c or d is known only this loosely (relative sd)
@@ -39,12 +45,31 @@ def undetermined(report: dict) -> str:
     return ", ".join(loose)
 
 
-def largest_change(report: dict) -> float:
-    """The largest relative change of a, b, c or d that is ``CHANGE_SD`` sd or more (0 if none)."""
-    changes = [abs(report[n]["ratio"] - 1.0) for n in "abcd"
-               if report[n]["ratio_sd"] is not None
-               and abs(report[n]["ratio"] - 1.0) >= CHANGE_SD * report[n]["ratio_sd"]]
-    return max(changes, default=0.0)
+def changes(report: dict) -> list[tuple[str, float, float]]:
+    """Each of a, b, c, d and each ratio of two: (name, relative change, its sd).
+
+    The ratios' spreads come from ``log_covariance`` (left out without it).
+    """
+    out = [(n, report[n]["ratio"] - 1.0, report[n]["ratio_sd"]) for n in "abcd"
+           if report[n]["ratio_sd"] is not None]
+    cov = report.get("log_covariance")
+    if cov is None:
+        return out
+    for i, j in combinations(range(4), 2):
+        ni, nj = "abcd"[i], "abcd"[j]
+        var = cov[i][i] + cov[j][j] - 2.0 * cov[i][j]
+        if var < 0.0:
+            continue
+        ratio = report[ni]["ratio"] / report[nj]["ratio"]
+        out.append((f"{ni}/{nj}", ratio - 1.0, ratio * math.sqrt(var)))
+    return out
+
+
+def largest_change(report: dict) -> tuple[str, float]:
+    """The largest change (:func:`changes`) of ``CHANGE_SD`` sd or more: (name, size); ('', 0)."""
+    shown = [(name, abs(change)) for name, change, sd in changes(report)
+             if abs(change) >= CHANGE_SD * sd]
+    return max(shown, key=lambda item: item[1], default=("", 0.0))
 
 
 def refusal(sigma: float, report: Optional[dict], *, min_sigma: float,
@@ -70,8 +95,9 @@ def refusal(sigma: float, report: Optional[dict], *, min_sigma: float,
     loose = undetermined(report)
     if loose:
         return f"its inertias are not determined by these data ({loose})"
-    change = largest_change(report)
+    name, change = largest_change(report)
     if change < min_change:
-        return (f"changes no inertia materially (the largest change of 3 sd or more is "
-                f"{100 * change:.1f} %, a cause needs {100 * min_change:g} %)")
+        largest = f"{name} by {100 * change:.1f} %" if name else "none"
+        return (f"changes no inertia materially (the largest change of 3 sd or more: "
+                f"{largest}; a cause needs {100 * min_change:g} %)")
     return None

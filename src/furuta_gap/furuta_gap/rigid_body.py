@@ -118,8 +118,10 @@ def inertial_report(values: Mapping, nominal: Mapping, ctx: Context, target: np.
         nominal) and ``ratio_sd``; ``gain`` the input gain held; ``scale_sd``
         the relative sd of the common scale of a, b, c, d and the gain (None
         when the data do not determine it at all); ``determined``: the
-        combinations known to ``DETERMINED_SD``; ``corrected``: the plant
-        values of the corrected nominal (M, m, Jp, J at the held l, r).
+        combinations known to ``DETERMINED_SD``; ``log_covariance``: the 4 x 4
+        covariance of log a..log d (the gain held; None when singular), from
+        which any ratio's spread follows; ``corrected``: the plant values of
+        the corrected nominal (M, m, Jp, J at the held l, r).
     """
     free = list(free)
     steps = np.array([_STEP * max(abs(float(values[k])), 1e-3) for k in free])
@@ -172,6 +174,7 @@ def inertial_report(values: Mapping, nominal: Mapping, ctx: Context, target: np.
     if scale_sd is not None and scale_sd < DETERMINED_SD:
         determined = list("abcd") + ["k"]
     out["determined"] = determined
+    out["log_covariance"] = None if held is None else held[:4, :4].tolist()
     out["corrected"] = {k: values[k] for k in RIGID_BODY_KEYS}
     return out
 
