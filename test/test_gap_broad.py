@@ -1,4 +1,6 @@
 """When rigid_body counts as evidence: furuta_gap.broad (no ROS)."""
+import pytest
+
 from furuta_gap import broad
 
 
@@ -75,3 +77,98 @@ def test_loose_inertias_are_named():
 
 def test_other_broad_families_need_only_the_gain():
     assert broad.refusal(12.0, None, min_sigma=10.0, min_change=0.03) is None
+
+
+# ---------------------------------------------------------------- the null
+def test_a_lead_well_above_its_null_names_the_broad_family():
+    # J x0.85 on identify: rigid_body 5.6 sigma ahead of input_gain; an
+    # input-gain truth gave it at most 1.0.
+    assert broad.null_outcome(5.6, 0.6, tie_sigma=2.0) == broad.BROAD
+
+
+def test_a_lead_the_null_makes_too_is_the_noise():
+    # An input-gain truth on gap: 7.1 sigma, on noise alone.
+    assert broad.null_outcome(7.1, 6.5, tie_sigma=2.0) == broad.SIMPLER
+
+
+def test_a_lead_between_is_undecided_and_under_the_tie_never_broad():
+    assert broad.null_outcome(2.9, 0.4, tie_sigma=2.0) == broad.UNDECIDED
+    # A negative null is no credit: the excess is counted from zero.
+    assert broad.null_outcome(1.9, -3.0, tie_sigma=2.0) == broad.SIMPLER
+
+
+def _scored(name, weighted):
+    from furuta_gap.candidates import CANDIDATES
+    from furuta_gap.fit import Fit
+    from furuta_gap.search import Scored
+    candidate = next(c for c in CANDIDATES if c.name == name)
+    return Scored(Fit((candidate,), {"name": name}, {}, {}, 0.0), weighted, "simulator")
+
+
+def _band(lead_sigma):
+    """A rigid_body and an input_gain score, the first leading by ``lead_sigma``."""
+    import numpy as np
+    from furuta_gap.search import significance
+    noise = np.random.default_rng(3).standard_normal((4000, 2))
+    shape = np.zeros_like(noise)
+    # A constant, made orthogonal to the noise: the lead is the shape's alone.
+    shape[:, 0] = 1.0 - noise[:, 0] * noise[:, 0].sum() / (noise[:, 0] @ noise[:, 0])
+    low, high = 0.0, 1.0
+    for _ in range(80):             # the statistic grows with the scale, not linearly
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if significance(noise + mid * shape, noise) < lead_sigma \
+            else (low, mid)
+    scale = 0.5 * (low + high)
+    top, simpler = _scored("rigid_body", noise), _scored("input_gain", noise + scale * shape)
+    assert abs(significance(simpler.weighted, top.weighted) - lead_sigma) < 1e-6
+    return top, simpler
+
+
+@pytest.mark.parametrize("null_lead, verdict", [(0.5, "rigid_body"), (5.0, "input_gain"),
+                                                (3.5, "ambiguous")])
+def test_the_null_decides_where_only_the_broad_tie_did(monkeypatch, null_lead, verdict):
+    from furuta_gap import diagnose as dg
+    from furuta_gap.search import EffectSearch
+    top, simpler = _band(6.0)
+    choice = EffectSearch.choose_single([top, simpler], 2.0, 10.0)
+    assert choice.best is simpler and not choice.ambiguous      # the constant tie
+    recorded = []
+
+    def null(values):
+        recorded.append(values)
+        return "null recording"
+
+    monkeypatch.setattr(dg, "broad_lead", lambda rec, *a, **k: null_lead)
+    after, report = dg.null_tie(choice, [top, simpler], {}, dg.Options(), null, lambda _: None)
+    assert recorded == [simpler.fit.values]       # the simpler effect's plant, once
+    assert report["lead_sigma"] == pytest.approx(6.0) and report["null_lead_sigma"] == null_lead
+    if verdict == "ambiguous":
+        assert after.ambiguous and [s.fit.name for s in after.tied] == ["input_gain",
+                                                                         "rigid_body"]
+    else:
+        assert not after.ambiguous and after.best.fit.name == verdict
+
+
+def test_no_null_is_recorded_for_an_ordinary_tie_or_a_clear_lead(monkeypatch):
+    from furuta_gap import diagnose as dg
+    from furuta_gap.search import EffectSearch
+
+    def null(values):
+        raise AssertionError("no null is needed")
+
+    for lead in (1.0, 12.0):
+        top, simpler = _band(lead)
+        choice = EffectSearch.choose_single([top, simpler], 2.0, 10.0)
+        after, report = dg.null_tie(choice, [top, simpler], {}, dg.Options(), null,
+                                    lambda _: None)
+        assert report is None and after is choice
+
+
+def test_without_a_null_the_constant_tie_decides_and_says_so():
+    from furuta_gap import diagnose as dg
+    from furuta_gap.search import EffectSearch
+    top, simpler = _band(6.0)
+    choice = EffectSearch.choose_single([top, simpler], 2.0, 10.0)
+    after, report = dg.null_tie(choice, [top, simpler], {}, dg.Options(), None, lambda _: None)
+    assert after is choice and report["outcome"] == broad.SIMPLER
+    assert "broad_tie_sigma" in report["skipped"]

@@ -11,8 +11,11 @@ from furuta_common.params import ParamError, flatten
 from furuta_gap.data import Recording
 from furuta_gap.errors import GapError
 
+from furuta_control.control_params import CONTROL_TABLE
+from furuta_gap.diagnose import NullRecorder
+
 from .bagfile import BagContents, BagError, read_bag
-from .analysis import signals_from_bag
+from .analysis import scenario_of, signals_from_bag
 
 
 def recording_from_bag(path: Path | str) -> tuple[Recording, BagContents]:
@@ -35,6 +38,26 @@ def recording_from_bag(path: Path | str) -> tuple[Recording, BagContents]:
     if not np.isfinite(rec.u).any():
         raise BagError(f"{path}: no command on {', '.join(bag.counts)} matches a joint state")
     return rec, bag
+
+
+def null_of_bag(bag: BagContents, rec: Recording) -> tuple[Optional[NullRecorder], str]:
+    """The broad family's null for a bag (:func:`furuta_bringup.gap_offline.null_recorder`).
+
+    Its scenario played in process with its own controller values, at its
+    sample period; (None, why) for a bag that holds no scenario (a rig's
+    imported log) or one that cannot be run in process.
+    """
+    from .gap_offline import null_recorder, scenario_changes
+    scenario = scenario_of(bag)
+    if scenario is None:
+        return None, "the bag holds no scenario to play again"
+    try:
+        scenario_changes(scenario)
+    except ValueError as exc:
+        return None, str(exc)
+    controller = (recorded_node_values(bag) or {}).get(CONTROL_TABLE.node, {})
+    h = float(np.median(np.diff(rec.t)))
+    return null_recorder(scenario=scenario, h=h, controller_values=controller), ""
 
 
 def recorded_node_values(bag: BagContents) -> Optional[dict[str, dict]]:

@@ -17,7 +17,7 @@ A ``command`` instead drives the plant open loop, without the controller.
 """
 from __future__ import annotations
 
-from typing import Callable, Mapping, Optional
+from typing import Callable, Mapping, Optional, Union
 
 import numpy as np
 
@@ -29,10 +29,10 @@ from furuta_gap.sensor_pipelines import PipelineConfig, make_pipeline
 from furuta_gap.truth_plant import TruthPlant
 
 from .plant_config import plant_values
-from .scenario import load_scenario
+from .scenario import Scenario, load_scenario
 
 SCENARIO = "gap"
-_CONTROLLER = "furuta_controller"
+_CONTROLLER = CONTROL_TABLE.node
 _REFERENCE = "reference.phi"
 
 
@@ -65,15 +65,17 @@ def scenario_reference(name: str = SCENARIO) -> Callable[[float], float]:
     return reference
 
 
-def scenario_changes(name: str = SCENARIO) -> list[tuple[float, dict]]:
+def scenario_changes(name: Union[str, Scenario] = SCENARIO) -> list[tuple[float, dict]]:
     """The controller parameter changes of a scenario's events: (time s, {name: value}).
 
+    ``name`` is a built-in name, a file or a loaded scenario (a bag's own).
     In time order, the changes of one time merged. Only controller changes
     can be run in process; a scenario that changes another node or calls a
     service is refused (ValueError) rather than run differently from the
     graph.
     """
-    scenario = load_scenario(name)
+    scenario = name if isinstance(name, Scenario) else load_scenario(name)
+    name = scenario.name
     for event in scenario.events:
         other = [node for node in event.changes if node != _CONTROLLER]
         if event.calls or other:
@@ -94,8 +96,10 @@ CONTROLLER_VELOCITY_FILTER_S = 0.0
 def record_offline(truth_values: Mapping, *, pipeline: PipelineConfig, seed: int,
                    h: float = 0.01, seconds: Optional[float] = None,
                    controller_filter_s: float = CONTROLLER_VELOCITY_FILTER_S,
-                   truth_only: Optional[Mapping] = None, scenario: str = SCENARIO,
-                   command: Optional[Callable[[float], float]] = None) -> Recording:
+                   truth_only: Optional[Mapping] = None,
+                   scenario: Union[str, Scenario] = SCENARIO,
+                   command: Optional[Callable[[float], float]] = None,
+                   controller_values: Mapping = {}) -> Recording:
     """Run a scenario (or a command) on the truth plant; the recording as a rig would log it.
 
     Parameters
@@ -126,14 +130,17 @@ def record_offline(truth_values: Mapping, *, pipeline: PipelineConfig, seed: int
         handed to the truth plant as they are, past the table's checks. A
         key of the table is refused here (ValueError): it belongs in
         ``truth_values``.
-    scenario : str, keyword-only
-        The scenario whose controller changes are played (a built-in name or
-        a file; :func:`scenario_changes`), e.g. ``identify``.
+    scenario : str or Scenario, keyword-only
+        The scenario whose controller changes are played (a built-in name, a
+        file or a loaded one; :func:`scenario_changes`), e.g. ``identify``.
     command : callable, keyword-only
         ``command(t)``, the command (u) at time t (s): the plant is driven by
         it open loop, the controller and the scenario's events are not used
         (the recorded mode is ``OFF``); ``seconds`` still defaults to the
         scenario's length.
+    controller_values : Mapping, keyword-only
+        The controller's parameter values where not its defaults (a bag's
+        recorded ones); ``sample_period_s`` is ``h`` whatever they say.
 
     Returns
     -------
@@ -152,11 +159,12 @@ def record_offline(truth_values: Mapping, *, pipeline: PipelineConfig, seed: int
                        initial_state=values["initial_state"])
     sensors = make_pipeline(pipeline, h=h, values=values,
                             rng=np.random.default_rng([int(seed), 0x6A9]))
-    control = CONTROL_TABLE.resolve({"sample_period_s": h})
+    control = CONTROL_TABLE.resolve({**controller_values, "sample_period_s": h})
     controller = Controller(config_from_values(control))
     timeline = scenario_changes(scenario)
     if seconds is None:
-        seconds = load_scenario(scenario).duration_s
+        seconds = (scenario if isinstance(scenario, Scenario)
+                   else load_scenario(scenario)).duration_s
     n = int(round(seconds / h))
     t = np.arange(n) * h
     smooth = (h / (controller_filter_s + h)
@@ -196,3 +204,29 @@ def _apply_changes(controller: Controller, values: dict, changes: Mapping) -> di
         gains = None if set(changes) & DESIGN_INPUTS else Design(L=c.L, l_r=c.l_r)
         controller.configure(config_from_values(merged, gains))
     return merged
+
+
+#: Seed of a null recording's noise (:func:`null_recorder`): fixed, so that a
+#: diagnosis repeats, and unlike any the validation's truth runs use.
+NULL_SEED = 7919
+
+
+def null_recorder(*, scenario: Union[str, Scenario], h: float,
+                  controller_values: Mapping = {}, seed: int = NULL_SEED
+                  ) -> Callable[[Mapping], Recording]:
+    """Recordings of one experiment on other plants: the broad family's null.
+
+    For :func:`furuta_gap.diagnose.diagnose` (``null=``). Each call runs
+    ``scenario`` with the controller at ``controller_values`` on a plant with
+    the given values, with Gaussian noise at the plant values' ``noise.*``
+    on every state: on the nominal truth plants that noise made the largest
+    noise-alone gains of the broad family (7.7-8.0 sigma on ``gap``, at most
+    2.6 with encoders), so the null errs towards the simpler effect.
+    """
+    gaussian = PipelineConfig("gaussian")
+
+    def record(values: Mapping) -> Recording:
+        return record_offline(values, pipeline=gaussian, seed=seed, h=h, scenario=scenario,
+                              controller_values=controller_values)
+
+    return record

@@ -139,13 +139,14 @@ def _record_truth(case: Case, pipeline, seed: int, scenario: str):
 def _offline_job(job: tuple) -> dict:
     """One offline recording of the truth plant and its diagnosis (a worker process)."""
     from furuta_gap.sensor_pipelines import pipeline_configs
+    from .gap_offline import null_recorder
     case, pipeline, seed, nominal_scale, scenario = job
     config = pipeline_configs(seed)[pipeline]
     rec = _record_truth(case, config, seed, scenario)
     nominal = plant_values(overrides=dict(case.nominal))
     for key in ("noise.theta", "noise.theta_dot", "noise.phi", "noise.phi_dot"):
         nominal[key] = nominal[key] * nominal_scale
-    d = diagnose(rec, nominal)
+    d = diagnose(rec, nominal, null=null_recorder(scenario=scenario, h=OFFLINE_PERIOD_S))
     row = _row(case, seed, d)
     row.update(pipeline=pipeline, nominal_noise_scale=nominal_scale, scenario=scenario,
                sensors={"counts": [config.counts_theta, config.counts_phi],

@@ -16,7 +16,7 @@ from furuta_gap.sensing_choice import VELOCITY_KINDS
 from furuta_sim.plant_params import PLANT_TABLE
 
 from .bagfile import BagError
-from .gap_bag import recording_from_bag
+from .gap_bag import null_of_bag, recording_from_bag
 from .output import CliError, emit, jsonable, progress
 from .plant_config import plant_values
 from .scenario import ScenarioError
@@ -148,13 +148,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         options = Options(**({} if args.block is None else {"block_s": args.block}),
                           velocity=args.velocity)
+        null, no_null = null_of_bag(bag, rec)
         diagnosis = diagnose(rec, nominal, options=options, mode_names=MODE_NAMES,
-                             progress=progress)
+                             progress=progress, null=null)
     except BagError as exc:
         raise CliError(str(exc)) from None
     except GapError as exc:
         raise CliError(f"{args.bag}: {exc}") from None
     result = diagnosis.result
+    if no_null and "skipped" in result.get("broad_null", {}):
+        result["broad_null"]["skipped"] += f" ({no_null})"
     out.mkdir(parents=True, exist_ok=True)
     result["bag"] = str(args.bag)
     result["nominal_params"] = [str(p) for p in args.params]

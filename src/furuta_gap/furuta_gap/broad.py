@@ -101,3 +101,50 @@ def refusal(sigma: float, report: Optional[dict], *, min_sigma: float,
         return (f"changes no inertia materially (the largest change of 3 sd or more: "
                 f"{largest}; a cause needs {100 * min_change:g} %)")
     return None
+
+
+# ------------------------------------------------------------ the per-recording null
+#: What the null says of a broad family's lead over a simpler effect.
+BROAD, SIMPLER, UNDECIDED = "broad", "simpler", "undecided"
+
+#: A lead this far above the null's names the broad family, sigma.
+NULL_MARGIN = 3.0
+
+#: A lead this far or less above the null's is the noise's, sigma: the simpler
+#: effect stays. Between the two the recording cannot tell them apart.
+NULL_NOISE = 2.0
+
+
+def null_outcome(lead: float, null_lead: float, *, tie_sigma: float) -> str:
+    """What a broad family's lead over a simpler effect means, given its null.
+
+    The constant ``broad_tie_sigma`` is the worst case of balancing data;
+    what a broad family gains on noise depends on the loop and the
+    experiment (at most 1.0 sigma over ``input_gain`` on ``identify`` with
+    an input-gain truth, 7.1 on ``gap``). The null is measured on the
+    recording's own experiment: the simpler effect's fitted plant re-run in
+    the same closed loop, and both fitted to that run as to the recording.
+    The difference of two such leads has an sd of about 1.4 sigma, so
+    ``NULL_MARGIN`` is about two of those.
+
+    Parameters
+    ----------
+    lead : float
+        The broad family's lead over the simpler effect on the recording,
+        sigma (:func:`furuta_gap.search.significance`).
+    null_lead : float
+        Its lead on the null recording, sigma.
+    tie_sigma : float, keyword-only
+        The ordinary tie: a lead under it is a tie whatever the null.
+
+    Returns
+    -------
+    str
+        :data:`BROAD`, :data:`SIMPLER` or :data:`UNDECIDED`.
+    """
+    excess = lead - max(null_lead, 0.0)
+    if lead >= tie_sigma and excess >= NULL_MARGIN:
+        return BROAD
+    if excess <= NULL_NOISE:
+        return SIMPLER
+    return UNDECIDED

@@ -70,12 +70,17 @@ from .experiments import separating_experiment
 from .fit import Fit, at_bound
 from .floor import Floor, angle_noise_guess, measure_floor, pipeline_gain
 from .model import joint_forces, multi_step_error, one_step, unit_residual, window_starts
-from .search import EffectSearch, Scored, significance
+from .search import Choice, EffectSearch, Scored, significance
 from .sensing_choice import residual_for, sensor_report
 from .stats import floor_sd, gap_share, variance_inflation
 from .where import channel_shares, excess, regimes, structure, velocity_curve
 
 Progress = Callable[[str], None]
+
+#: Plant values -> a recording of the same experiment, in the same closed
+#: loop, on a plant with those values: the null of a broad family's lead
+#: (:func:`broad_lead`, :func:`furuta_gap.broad.null_outcome`).
+NullRecorder = Callable[[Mapping], Recording]
 
 #: Fewest rows in the held-out part and in the training part.
 _MIN_PART = 100
@@ -206,8 +211,16 @@ def remeasure_floor(prep: Prepared, values: Mapping) -> Floor:
 
 
 def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
-             mode_names: Mapping[int, str] = {}, progress: Progress = _quiet) -> Diagnosis:
+             mode_names: Mapping[int, str] = {}, progress: Progress = _quiet,
+             null: Optional[NullRecorder] = None) -> Diagnosis:
     """Diagnose ``rec`` against the plant parameter values ``nominal``.
+
+    ``null`` records the recording's experiment on another plant. When a
+    broad family leads a simpler effect by more than the ordinary tie but
+    less than ``broad_tie_sigma``, the simpler effect's fitted plant is
+    recorded with it and the lead measured there too; the lead on the
+    recording is then judged against that one (result key ``broad_null``).
+    Without it the constant ``broad_tie_sigma`` decides.
 
     Raises
     ------
@@ -272,6 +285,7 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     notes: dict[str, list[str]] = {}
     choice = None
     chosen = None
+    broad_null = None
     eligible = []
 
     def broad_check(s: Scored, sigma: float) -> Optional[str]:
@@ -294,6 +308,8 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     significant = significant or bool(eligible)
     if significant:
         choice = search.choose_single(eligible, options.tie_sigma, options.broad_tie_sigma)
+        if choice is not None and not choice.ambiguous:
+            choice, broad_null = null_tie(choice, eligible, nominal, options, null, progress)
         if choice is not None and choice.ambiguous:
             chosen = choice.best
         elif choice is not None:
@@ -351,6 +367,8 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
         names = [s.fit.name for s in choice.tied]
         result["tie"] = {"effects": names, "ambiguous": choice.ambiguous,
                          "experiment": separating_experiment(names)}
+    if broad_null is not None:
+        result["broad_null"] = broad_null
     if verdict == UNEXPLAINED:
         result["unexplained"] = _where_it_lies(result)
     result["data"]["velocity"] = prep.sensors
@@ -531,6 +549,56 @@ def largest_block(stamps: np.ndarray, h: float, holdout_every: int = 3) -> Optio
         if _parts_ok(held_out(stamps, block_s, holdout_every)):
             return block_s
     return None
+
+
+def null_tie(choice: Choice, eligible: list[Scored], nominal: Mapping, options: Options,
+             null: Optional[NullRecorder], progress: Progress) -> tuple[Choice, Optional[dict]]:
+    """``choice`` judged again where only the broad tie made the simpler effect win.
+
+    Returns the choice and what decided it (None where the broad tie did
+    not): the lead, the null's lead and the outcome, or without ``null``
+    that the constant ``broad_tie_sigma`` decided.
+    """
+    top = min(eligible, key=lambda s: s.total)
+    if choice.best is top or not any(c.broad for c in top.fit.candidates):
+        return choice, None
+    simpler = choice.best
+    lead = significance(simpler.weighted, top.weighted)
+    if lead < options.tie_sigma:
+        return choice, None
+    report = {"broad": top.fit.name, "simpler": simpler.fit.name, "lead_sigma": lead}
+    if null is None:
+        return choice, {**report, "outcome": broad.SIMPLER, "skipped": (
+            f"no re-run of the experiment: the constant broad_tie_sigma "
+            f"({options.broad_tie_sigma:g} sigma) decided")}
+    progress(f"gap: {top.fit.name} leads {simpler.fit.name} by {lead:.1f} sigma; recording "
+             f"the null (the experiment again on {simpler.fit.name}'s fitted plant)")
+    null_lead = broad_lead(null(simpler.fit.values), nominal, top.fit.candidates,
+                           simpler.fit.candidates, options=options)
+    outcome = broad.null_outcome(lead, null_lead, tie_sigma=options.tie_sigma)
+    report.update(null_lead_sigma=null_lead, outcome=outcome, margin_sigma=broad.NULL_MARGIN,
+                  noise_sigma=broad.NULL_NOISE)
+    if outcome == broad.BROAD:
+        return EffectSearch.choose_single(eligible, options.tie_sigma), report
+    if outcome == broad.UNDECIDED:
+        return Choice(simpler, (simpler, top), True), report
+    return choice, report
+
+
+def broad_lead(rec: Recording, nominal: Mapping, broad_candidates, simpler_candidates, *,
+               options: Options = Options()) -> float:
+    """How far a broad fit leads a simpler one on ``rec``, sigma, both fitted as
+    :func:`diagnose` fits them (force model, simulator, refined, on the floor
+    measured again on the better one)."""
+    prep = prepare(rec, nominal, options=options)
+    test = held_out(rec.t[prep.ctx.k], options.block_s, options.holdout_every)
+    search = EffectSearch(prep.nominal, prep.ctx, prep.residual, prep.weight, test, _quiet)
+    fits = [_verify(search, search.force_score(search.fit(list(c))))
+            for c in (broad_candidates, simpler_candidates)]
+    floor = remeasure_floor(prep, min(fits, key=lambda s: s.total).fit.values)
+    if floor is not prep.floor:
+        fits = search.reweight(1.0 / floor.sigma(prep.ctx), fits)
+    return significance(fits[1].weighted, fits[0].weighted)
 
 
 def _verify(search: EffectSearch, s: Scored) -> Scored:
