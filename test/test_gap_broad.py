@@ -143,8 +143,8 @@ def test_the_null_decides_where_only_the_broad_tie_did(monkeypatch, null_lead, v
     assert recorded == [simpler.fit.values]       # the simpler effect's plant, once
     assert report["lead_sigma"] == pytest.approx(6.0) and report["null_lead_sigma"] == null_lead
     if verdict == "ambiguous":
-        assert after.ambiguous and [s.fit.name for s in after.tied] == ["input_gain",
-                                                                         "rigid_body"]
+        tied = [s.fit.name for s in after.tied]
+        assert after.ambiguous and tied == ["input_gain", "rigid_body"]
     else:
         assert not after.ambiguous and after.best.fit.name == verdict
 

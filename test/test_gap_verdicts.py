@@ -65,6 +65,19 @@ def test_an_effect_outside_the_library_is_unexplained_with_where_it_lies(eccentr
     assert {"arm_angle", "mode"} <= set(r["unexplained"])
 
 
+def test_the_null_does_not_name_an_outside_effect_rigid_body(eccentric):
+    # rigid_body leads input_gain here by about 7 sigma, inside the constant
+    # tie; the null (the gap scenario again on input_gain's fitted plant)
+    # must find that lead in noise too, not make it a cause.
+    from furuta_bringup.gap_offline import null_recorder
+    d = diagnose(eccentric, _nominal(), null=null_recorder(scenario="gap", h=H))
+    r = d.result
+    assert "rigid_body" not in r["verdict"], r.get("broad_null")
+    if "broad_null" in r:
+        assert r["broad_null"]["outcome"] != "broad"
+        assert r["broad_null"]["null_lead_sigma"] is not None
+
+
 def test_a_tie_of_equally_simple_effects_is_ambiguous_with_an_experiment():
     d = diagnose(_record({"actuator.limit": 0.1}), _nominal())
     r = d.result
