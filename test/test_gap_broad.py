@@ -51,7 +51,22 @@ def test_a_ratio_the_data_fix_is_a_material_change():
                               0.022, 0.99)
     name, change = broad.largest_change(report)
     assert name in ("a/b", "a/c", "a/d") and abs(change - 0.051) < 1e-9
-    assert broad.refusal(41.0, report, min_sigma=10.0, min_change=0.03) is None
+    # A ratio counts once the null shows the fit is more than the noise's.
+    assert broad.refusal(41.0, report, min_sigma=10.0, min_change=0.03,
+                         null_sigma=1.0) is None
+    # Without a null only a, b, c, d alone count: in balancing data the noise
+    # moves c against a and d.
+    assert broad.largest_change(report, ratios=False) == ("", 0.0)
+    why = broad.refusal(41.0, report, min_sigma=10.0, min_change=0.03)
+    assert why and "materially" in why
+
+
+def test_a_gain_the_null_makes_too_is_refused():
+    report = _report(b=(0.855, 0.001))
+    why = broad.refusal(12.0, report, min_sigma=10.0, min_change=0.03, null_sigma=11.0)
+    assert why and "noise alone" in why and "11.0" in why
+    assert broad.refusal(14.5, report, min_sigma=10.0, min_change=0.03,
+                         null_sigma=11.0) is None
 
 
 def test_a_ratio_within_its_spread_is_no_cause():
@@ -59,7 +74,7 @@ def test_a_ratio_within_its_spread_is_no_cause():
     report = _with_covariance(_report(a=(1.051, 0.023), c=(1.0, 0.022), d=(1.0, 0.022)),
                               0.022, 0.0)
     assert broad.largest_change(report) == ("", 0.0)
-    why = broad.refusal(41.0, report, min_sigma=10.0, min_change=0.03)
+    why = broad.refusal(41.0, report, min_sigma=10.0, min_change=0.03, null_sigma=1.0)
     assert why and "materially" in why
 
 

@@ -274,6 +274,12 @@ def human(r: dict) -> str:
         lines.append(("tied (no verdict among them): " if t["ambiguous"] else
                       "tied with the simpler verdict: ") + ", ".join(t["effects"]))
         lines.append(f"  to tell them apart: {t['experiment']}")
+    b = r.get("broad_null", {})
+    if "lead_sigma" in b:
+        lines.append(f"{b['broad']} leads {b['simpler']} by {b['lead_sigma']:.1f} sigma; "
+                     + (f"on the experiment run again on {b['simpler']} by "
+                        f"{b['null_lead_sigma']:.1f}: {b['outcome']}" if "null_lead_sigma" in b
+                        else b.get("skipped", "")))
     if "unexplained" in r:
         u = r["unexplained"]
         lines.append("unexplained: no effect of the library explains the gap; it lies in the "

@@ -11,7 +11,8 @@ it from naming what the noise or another effect's small misfit made:
   case, four sensor pipelines, three seeds): 7.7-8.0 sigma with Gaussian
   noise on every state in the balancing ``gap`` scenario, at most 2.6 sigma
   with encoders, at most 1.4 sigma on the ``identify`` experiment;
-* it must change an inertia materially: one of a, b, c, d, or the ratio of
+* it must change an inertia materially: one of a, b, c, d, or (where the
+  null shows the fit is more than the noise's, :func:`refusal`) the ratio of
   two of them, by at least ``min_change`` (3 %) and by three standard
   deviations. A ratio counts because the data often fix it far better than
   either part: a free decay fixes a/d (the pendulum's frequency) to a
@@ -65,15 +66,18 @@ def changes(report: dict) -> list[tuple[str, float, float]]:
     return out
 
 
-def largest_change(report: dict) -> tuple[str, float]:
-    """The largest change (:func:`changes`) of ``CHANGE_SD`` sd or more: (name, size); ('', 0)."""
+def largest_change(report: dict, *, ratios: bool = True) -> tuple[str, float]:
+    """The largest change (:func:`changes`) of ``CHANGE_SD`` sd or more: (name, size); ('', 0).
+
+    ``ratios`` False: of a, b, c, d alone.
+    """
     shown = [(name, abs(change)) for name, change, sd in changes(report)
-             if abs(change) >= CHANGE_SD * sd]
+             if abs(change) >= CHANGE_SD * sd and (ratios or "/" not in name)]
     return max(shown, key=lambda item: item[1], default=("", 0.0))
 
 
 def refusal(sigma: float, report: Optional[dict], *, min_sigma: float,
-            min_change: float) -> Optional[str]:
+            min_change: float, null_sigma: Optional[float] = None) -> Optional[str]:
     """Why a broad family's fit is no evidence (None if it is).
 
     Parameters
@@ -86,16 +90,26 @@ def refusal(sigma: float, report: Optional[dict], *, min_sigma: float,
         The held-out gain a broad family needs, sigma.
     min_change : float, keyword-only
         The smallest relative change of a, b, c or d that names a cause.
+    null_sigma : float, keyword-only
+        Its gain on the null (the experiment run again on the nominal, in the
+        same loop: the noise alone), sigma, if measured. The gain must then
+        also be ``NULL_MARGIN`` above it, and a ratio of two of a, b, c, d
+        counts as a change. Without it only a, b, c, d alone do: in balancing
+        data the noise moves c against a and d (c/a +9 % at 5 ms on a nominal
+        truth, ``test_gap_core``) while each alone stays within 3 sd.
     """
     if sigma < min_sigma:
         return (f"{sigma:.1f} sigma: a broad family needs {min_sigma:g} (it gains up to "
                 "8 on noise alone in closed loop)")
+    if null_sigma is not None and sigma < max(null_sigma, 0.0) + NULL_MARGIN:
+        return (f"{sigma:.1f} sigma: on the experiment run again on the nominal it gains "
+                f"{null_sigma:.1f} on the noise alone")
     if report is None:
         return None
     loose = undetermined(report)
     if loose:
         return f"its inertias are not determined by these data ({loose})"
-    name, change = largest_change(report)
+    name, change = largest_change(report, ratios=null_sigma is not None)
     if change < min_change:
         largest = f"{name} by {100 * change:.1f} %" if name else "none"
         return (f"changes no inertia materially (the largest change of 3 sd or more: "

@@ -215,12 +215,16 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
              null: Optional[NullRecorder] = None) -> Diagnosis:
     """Diagnose ``rec`` against the plant parameter values ``nominal``.
 
-    ``null`` records the recording's experiment on another plant. When a
-    broad family leads a simpler effect by more than the ordinary tie but
-    less than ``broad_tie_sigma``, the simpler effect's fitted plant is
-    recorded with it and the lead measured there too; the lead on the
-    recording is then judged against that one (result key ``broad_null``).
-    Without it the constant ``broad_tie_sigma`` decides.
+    ``null`` records the recording's experiment on another plant. A broad
+    family's gain must then beat its gain on a recording of the nominal
+    itself (the noise alone), and a ratio of two inertias counts as a change
+    (:func:`furuta_gap.broad.refusal`). When it leads a simpler effect by
+    more than the ordinary tie but less than ``broad_tie_sigma``, the
+    simpler effect's fitted plant is recorded and the lead measured there
+    too; the lead on the recording is judged against that one. Result key
+    ``broad_null``: ``nominal_gain_sigma`` (family -> its gain on the
+    nominal's run), and for the tie ``lead_sigma``, ``null_lead_sigma`` and
+    ``outcome``. Without ``null`` the constants decide.
 
     Raises
     ------
@@ -288,14 +292,26 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     broad_null = None
     eligible = []
 
+    null_gain: dict[str, float] = {}
+
     def broad_check(s: Scored, sigma: float) -> Optional[str]:
         """Why ``s``, a fit with a broad family in it, is no evidence (None: it is, or has none)."""
-        if not any(c.broad for c in s.fit.candidates):
+        broad_ones = tuple(c for c in s.fit.candidates if c.broad)
+        if not broad_ones:
             return None
+        null_sigma = None
+        if null is not None and sigma >= options.broad_min_sigma:
+            name = "+".join(c.name for c in broad_ones)
+            if name not in null_gain:
+                progress(f"gap: recording the null of {name} (the experiment again on the "
+                         "nominal)")
+                null_gain[name] = broad_lead(null(nominal), nominal, broad_ones, (),
+                                             options=options)
+            null_sigma = null_gain[name]
         report = (search.inertial(s.fit) if any(c.name == RIGID_BODY for c in s.fit.candidates)
                   else None)
         return broad.refusal(sigma, report, min_sigma=options.broad_min_sigma,
-                             min_change=options.min_inertial_change)
+                             min_change=options.min_inertial_change, null_sigma=null_sigma)
 
     for s in sorted(verified.values(), key=lambda s: s.total):
         why = _ineligible(s, z_nom, predictions, options, search, broad_check)
@@ -367,8 +383,9 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
         names = [s.fit.name for s in choice.tied]
         result["tie"] = {"effects": names, "ambiguous": choice.ambiguous,
                          "experiment": separating_experiment(names)}
-    if broad_null is not None:
-        result["broad_null"] = broad_null
+    if broad_null is not None or null_gain:
+        result["broad_null"] = {**(broad_null or {}),
+                                **({"nominal_gain_sigma": null_gain} if null_gain else {})}
     if verdict == UNEXPLAINED:
         result["unexplained"] = _where_it_lies(result)
     result["data"]["velocity"] = prep.sensors
@@ -587,18 +604,21 @@ def null_tie(choice: Choice, eligible: list[Scored], nominal: Mapping, options: 
 
 def broad_lead(rec: Recording, nominal: Mapping, broad_candidates, simpler_candidates, *,
                options: Options = Options()) -> float:
-    """How far a broad fit leads a simpler one on ``rec``, sigma, both fitted as
-    :func:`diagnose` fits them (force model, simulator, refined, on the floor
-    measured again on the better one)."""
+    """How far a broad fit leads a simpler one (or, with none, the nominal) on ``rec``, sigma.
+
+    Both are fitted as :func:`diagnose` fits them (force model, simulator,
+    refined), on the floor measured again on the better one.
+    """
     prep = prepare(rec, nominal, options=options)
     test = held_out(rec.t[prep.ctx.k], options.block_s, options.holdout_every)
     search = EffectSearch(prep.nominal, prep.ctx, prep.residual, prep.weight, test, _quiet)
     fits = [_verify(search, search.force_score(search.fit(list(c))))
-            for c in (broad_candidates, simpler_candidates)]
+            for c in (broad_candidates, simpler_candidates) if c]
     floor = remeasure_floor(prep, min(fits, key=lambda s: s.total).fit.values)
     if floor is not prep.floor:
         fits = search.reweight(1.0 / floor.sigma(prep.ctx), fits)
-    return significance(fits[1].weighted, fits[0].weighted)
+    before = fits[1].weighted if len(fits) > 1 else search.nominal_weighted
+    return significance(before, fits[0].weighted)
 
 
 def _verify(search: EffectSearch, s: Scored) -> Scored:
