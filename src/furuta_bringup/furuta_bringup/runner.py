@@ -264,20 +264,28 @@ def _zero_driver(client: GraphClient, options: RunOptions) -> None:
 
 @contextmanager
 def _shielded() -> Iterator[None]:
-    """SIGINT and SIGTERM do not cut the stopping short (they are reported, then ignored)."""
+    """SIGINT, SIGTERM and SIGHUP do not cut the stopping short; one that came is
+    honoured after it (KeyboardInterrupt), unless the stop was already on its way
+    out with an exception. Signals the process ignores (``nohup``) stay ignored."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    came: list[int] = []
 
     def note(signum, frame):
+        came.append(signum)
         progress(f"furuta run: {signal.Signals(signum).name} while stopping the graph; "
                  "finishing the stop first (zero out, nodes down, bag merged)")
-    previous = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, note)
+                for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+                if signal.getsignal(sig) != signal.SIG_IGN}
     try:
         yield
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+    if came:
+        raise KeyboardInterrupt
 
 
 class _Watch:
