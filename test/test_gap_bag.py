@@ -414,6 +414,18 @@ def test_a_recorded_spring_is_found_and_the_closed_loop_rerun_matches(tmp_path):
     assert out.returncode == 0, out.stderr[-3000:]
     recorded = json.loads(out.stdout)
 
+    # The broad family's null replays this bag's own scenario in process.
+    from furuta_bringup.gap_bag import null_of_bag, recording_from_bag
+    rec, contents = recording_from_bag(bag)
+    null, why = null_of_bag(contents, rec)
+    assert null is not None, why
+    replay = null(plant_values(overrides={"spring.stiffness": 0.003}))
+    assert replay.t.size == rec.t.size
+    assert np.median(np.diff(replay.t)) == pytest.approx(np.median(np.diff(rec.t)))
+    from furuta_control.controller import BALANCE      # from 6 s on, as the scenario plays
+    assert np.mean(replay.mode[replay.t > 6.0] == BALANCE) > 0.95
+    assert np.mean(rec.mode[rec.t > 6.0] == BALANCE) > 0.95
+
     out = furuta("gap", bag, "--json", env=env, timeout=600)
     r = gap_json(out)
     print("spring:", summary(r))
