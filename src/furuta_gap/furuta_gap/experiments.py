@@ -35,8 +35,10 @@ DEPENDS_ON: dict[str, frozenset[str]] = {
     # A first-order lag delays and rounds the command: its timing and frequency.
     "motor_lag": frozenset({"command_timing", "command_frequency"}),
     # The inertias: the arm's answer to the command at each frequency (its
-    # size against the input gain's) and the pendulum's swing (its frequency).
-    "rigid_body": frozenset({"command_frequency", "pendulum_swing"}),
+    # size against the input gain's), the pendulum's swing (its frequency) and
+    # the torque the swinging pendulum puts on the held arm (the coupling c
+    # against the gain: an arm inertia alone changes b, a gain b and c alike).
+    "rigid_body": frozenset({"command_frequency", "pendulum_swing", "pendulum_reaction"}),
 }
 
 #: The experiment that moves each variable while holding the others, in the
@@ -61,6 +63,11 @@ EXPERIMENTS: dict[str, str] = {
                       "held: a decay that is exponential is viscous, linear is Coulomb",
     "pendulum_angle": "balance at reference 0 and record the arm's drift: a pendulum angle "
                       "offset makes the arm accelerate steadily one way",
+    "pendulum_reaction": "a free swing of the pendulum with the arm held stiffly: the "
+                         "command that holds the arm against the swing measures the "
+                         "coupling against the input gain (an arm inertia alone changes "
+                         "neither); a longer or larger swing (identify.decay.duration_s, "
+                         "identify.decay.swing) measures it better",
     "pendulum_swing": "a free swing of the pendulum with the arm held: its frequency is "
                       "sqrt(d/a) of the true inertias, whatever the command path does",
     "command_small": "command steps of both signs with the arm at rest, from 0.005 u upward "
@@ -91,6 +98,7 @@ IDENTIFY_PHASES: dict[str, str] = {
     "pendulum_direction": "decay",
     "pendulum_speed": "decay",
     "pendulum_angle": "decay",
+    "pendulum_reaction": "decay",
     "pendulum_swing": "decay",
     "command_small": "command_steps",
     "command_sign": "command_steps",
