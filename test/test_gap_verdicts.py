@@ -73,9 +73,12 @@ def test_the_null_does_not_name_an_outside_effect_rigid_body(eccentric):
     d = diagnose(eccentric, _nominal(), null=null_recorder(scenario="gap", h=H))
     r = d.result
     assert "rigid_body" not in r["verdict"], r.get("broad_null")
-    if "broad_null" in r:
-        assert r["broad_null"]["outcome"] != "broad"
-        assert r["broad_null"]["null_lead_sigma"] is not None
+    # Measured: a lead of 6.8 sigma against 5.4 on the null, so the simpler
+    # input_gain stays (and, at 72 % of the gap, is no verdict either).
+    null = r["broad_null"]
+    assert (null["broad"], null["simpler"], null["outcome"]) == ("rigid_body", "input_gain",
+                                                                 "simpler")
+    assert null["lead_sigma"] - null["null_lead_sigma"] <= 2.0
 
 
 def test_a_tie_of_equally_simple_effects_is_ambiguous_with_an_experiment():
