@@ -187,3 +187,13 @@ def test_without_a_null_the_constant_tie_decides_and_says_so():
     after, report = dg.null_tie(choice, [top, simpler], {}, dg.Options(), None, lambda _: None)
     assert after is choice and report["outcome"] == broad.SIMPLER
     assert "broad_tie_sigma" in report["skipped"]
+
+
+def test_a_fit_that_needs_the_masses_far_off_is_refused():
+    # The cable case (an arm torque in sin theta) on identify: a, c, d x4.24.
+    report = _report(a=(4.24, 0.03), c=(4.26, 0.024), d=(4.25, 0.03))
+    why = broad.refusal(99.0, report, min_sigma=10.0, min_change=0.03, null_sigma=1.0)
+    assert why and "masses far off" in why and "c x4.26" in why
+    # An inertia alone may be far off (CAD against a rig: 5-25 x).
+    assert broad.refusal(99.0, _report(b=(5.0, 0.01)), min_sigma=10.0, min_change=0.03,
+                         null_sigma=1.0) is None

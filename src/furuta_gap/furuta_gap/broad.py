@@ -35,6 +35,13 @@ LOOSE_INERTIA = 0.5
 #: How many standard deviations a material change must be.
 CHANGE_SD = 3.0
 
+#: The most a rigid_body fit may scale c and d, the masses times the held
+#: lengths (c = M r l, d = l g (M + m/2)): masses are weighed, to a few
+#: percent. Inertias (a, b) from CAD may be far off and are not bounded. An
+#: arm torque in sin(theta) outside the library (a cable) is fitted on the
+#: identify experiment as a, c, d x4.2 with b held: no weighing is that wrong.
+MASS_FACTOR = 2.0
+
 
 def undetermined(report: dict) -> str:
     """Which of a, b, c, d a ``rigid_body`` report leaves undetermined ('' if none)."""
@@ -109,6 +116,11 @@ def refusal(sigma: float, report: Optional[dict], *, min_sigma: float,
     loose = undetermined(report)
     if loose:
         return f"its inertias are not determined by these data ({loose})"
+    heavy = [f"{n} x{report[n]['ratio']:.3g}" for n in "cd"
+             if not 1.0 / MASS_FACTOR <= report[n]["ratio"] <= MASS_FACTOR]
+    if heavy:
+        return (f"it needs the masses far off ({', '.join(heavy)}: c and d are the masses "
+                f"times the held lengths; a weighed mass is not off by x{MASS_FACTOR:g})")
     name, change = largest_change(report, ratios=null_sigma is not None)
     if change < min_change:
         largest = f"{name} by {100 * change:.1f} %" if name else "none"
