@@ -56,8 +56,8 @@ def null_of_bag(bag: BagContents, rec: Recording) -> tuple[Optional[NullRecorder
     except ValueError as exc:
         return None, str(exc)
     controller = (recorded_node_values(bag) or {}).get(CONTROL_TABLE.node, {})
-    h = float(np.median(np.diff(rec.t)))
-    return null_recorder(scenario=scenario, h=h, controller_values=controller), ""
+    return null_recorder(scenario=scenario, h=rec.sample_period,
+                         controller_values=controller), ""
 
 
 def recorded_node_values(bag: BagContents) -> Optional[dict[str, dict]]:

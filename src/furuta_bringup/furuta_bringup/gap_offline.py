@@ -74,7 +74,7 @@ def scenario_changes(name: Union[str, Scenario] = SCENARIO) -> list[tuple[float,
     service is refused (ValueError) rather than run differently from the
     graph.
     """
-    scenario = name if isinstance(name, Scenario) else load_scenario(name)
+    scenario = _as_scenario(name)
     name = scenario.name
     for event in scenario.events:
         other = [node for node in event.changes if node != _CONTROLLER]
@@ -83,6 +83,11 @@ def scenario_changes(name: Union[str, Scenario] = SCENARIO) -> list[tuple[float,
                              f"change {_CONTROLLER} parameters; it cannot be run offline")
     return [(at, scenario.changes_at(at).get(_CONTROLLER, {}))
             for at in scenario.event_times()]
+
+
+def _as_scenario(name: Union[str, Scenario]) -> Scenario:
+    """A loaded scenario as it is; a built-in name or a file loaded."""
+    return name if isinstance(name, Scenario) else load_scenario(name)
 
 
 #: Time constant of the controller's own low-pass on the velocities it is
@@ -161,10 +166,10 @@ def record_offline(truth_values: Mapping, *, pipeline: PipelineConfig, seed: int
                             rng=np.random.default_rng([int(seed), 0x6A9]))
     control = CONTROL_TABLE.resolve({**controller_values, "sample_period_s": h})
     controller = Controller(config_from_values(control))
+    scenario = _as_scenario(scenario)
     timeline = scenario_changes(scenario)
     if seconds is None:
-        seconds = (scenario if isinstance(scenario, Scenario)
-                   else load_scenario(scenario)).duration_s
+        seconds = scenario.duration_s
     n = int(round(seconds / h))
     t = np.arange(n) * h
     smooth = (h / (controller_filter_s + h)

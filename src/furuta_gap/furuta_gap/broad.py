@@ -43,6 +43,18 @@ CHANGE_SD = 3.0
 MASS_FACTOR = 2.0
 
 
+# The per-recording null (:func:`null_outcome`; ``null_sigma`` of :func:`refusal`).
+#: What the null says of a broad family's lead over a simpler effect.
+BROAD, SIMPLER, UNDECIDED = "broad", "simpler", "undecided"
+
+#: A lead this far above the null's names the broad family, sigma.
+NULL_MARGIN = 3.0
+
+#: A lead this far or less above the null's is the noise's, sigma: the simpler
+#: effect stays. Between the two the recording cannot tell them apart.
+NULL_NOISE = 2.0
+
+
 def undetermined(report: dict) -> str:
     """Which of a, b, c, d a ``rigid_body`` report leaves undetermined ('' if none)."""
     if "error" in report:
@@ -127,18 +139,6 @@ def refusal(sigma: float, report: Optional[dict], *, min_sigma: float,
         return (f"changes no inertia materially (the largest change of 3 sd or more: "
                 f"{largest}; a cause needs {100 * min_change:g} %)")
     return None
-
-
-# ------------------------------------------------------------ the per-recording null
-#: What the null says of a broad family's lead over a simpler effect.
-BROAD, SIMPLER, UNDECIDED = "broad", "simpler", "undecided"
-
-#: A lead this far above the null's names the broad family, sigma.
-NULL_MARGIN = 3.0
-
-#: A lead this far or less above the null's is the noise's, sigma: the simpler
-#: effect stays. Between the two the recording cannot tell them apart.
-NULL_NOISE = 2.0
 
 
 def null_outcome(lead: float, null_lead: float, *, tie_sigma: float) -> str:
