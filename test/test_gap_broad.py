@@ -187,6 +187,9 @@ def test_without_a_null_the_constant_tie_decides_and_says_so():
     after, report = dg.null_tie(choice, [top, simpler], {}, dg.Options(), None, lambda _: None)
     assert after is choice and report["outcome"] == broad.SIMPLER
     assert "broad_tie_sigma" in report["skipped"]
+    _, told = dg.null_tie(choice, [top, simpler], {}, dg.Options(), None, lambda _: None,
+                          "the log holds no scenario")
+    assert told["skipped"].endswith("(the log holds no scenario)")
 
 
 def test_a_fit_that_needs_the_masses_far_off_is_refused():

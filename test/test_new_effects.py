@@ -433,8 +433,10 @@ def test_candidates_and_validation_cases_of_the_new_effects():
     phases = sorted(s[1] for s in cog.starts(nominal, scales))
     assert np.allclose(np.diff(phases), 2 * math.pi / 3)
     assert all(cog.bounds[1][0] < p < cog.bounds[1][1] for p in phases)
-    # The validation end stop is pressed by the scenario's arm steps, not by the
-    # swing-up that starts at 0 (see furuta_gap.cases).
-    assert EFFECT_VALUES["end_stop_arm"]["end_stop.upper"] > 5.9
+    # The validation end stops: the upper one pressed by gap's arm steps, not by
+    # the swing-up that starts at 0; the lower one by identify's staircase and
+    # ramps to -1 rad, which gap's arm never reaches (see furuta_gap.cases).
+    stop = EFFECT_VALUES["end_stop_arm"]
+    assert stop["end_stop.upper"] > 5.9 and -1.0 < stop["end_stop.lower"] < -0.5
     values = PLANT_TABLE.resolve(EFFECT_VALUES["end_stop_arm"])
     assert effects_from_values(values).end_stops.active

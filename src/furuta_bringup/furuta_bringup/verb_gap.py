@@ -150,14 +150,12 @@ def run(args: argparse.Namespace) -> int:
                           velocity=args.velocity)
         null, no_null = null_of_bag(bag, rec)
         diagnosis = diagnose(rec, nominal, options=options, mode_names=MODE_NAMES,
-                             progress=progress, null=null)
+                             progress=progress, null=null, null_unavailable=no_null)
     except BagError as exc:
         raise CliError(str(exc)) from None
     except GapError as exc:
         raise CliError(f"{args.bag}: {exc}") from None
     result = diagnosis.result
-    if no_null and "skipped" in result.get("broad_null", {}):
-        result["broad_null"]["skipped"] += f" ({no_null})"
     out.mkdir(parents=True, exist_ok=True)
     result["bag"] = str(args.bag)
     result["nominal_params"] = [str(p) for p in args.params]

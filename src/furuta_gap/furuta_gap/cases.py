@@ -26,18 +26,24 @@ seed's sensor noise. Magnitudes, with their reasons:
   error, the seed's suspect for part of its limit cycle;
 * arm spring 0.003 u/rad: an encoder cable that pulls back with 0.003 u for
   each radian the arm turns (the Qube's main unmodelled effect);
-* arm end stop at 6.4 rad, stiffness 0.3 u/rad (2.9 N m/rad, a foam or
-  rubber bumper), damping 0.01 u/(rad/s) (a damping ratio of 0.1), no
-  lower stop. The swing-up from hanging at 0 carries the arm to its catch
-  at 5.3 to 5.4 rad (by seed) and the +1 rad steps overshoot to 6.5 to
-  6.6 rad: every run presses the stop, 0.08 to 0.24 rad deep, and the
-  swing-up never does (a lower stop where the arm goes would be in the
-  swing-up's path, the arm starting at its lowest angle). A hard stop (the
-  QUBE-Servo's 50 N m/rad, 5 u/rad) would turn the arm angle's noise
-  (2.3 mrad) into a torque noise ten times the residual's floor while in
-  contact, and its damper's jump c phi_dot on contact into one that the
-  noise switches on and off: even the truth's own simulator would miss by
-  far more than noise there;
+* arm end stops at -0.8 and 6.4 rad, stiffness 0.3 u/rad (2.9 N m/rad, a
+  foam or rubber bumper), damping 0.01 u/(rad/s) (a damping ratio of 0.1).
+  ``identify`` keeps the arm within 1 rad of its start, as a rig with stops
+  needs: its staircase and ramps press the lower stop 0.2 rad deep in every
+  run, and never come near the upper one. ``gap``'s swing-up carries the
+  arm from hanging at 0 to 4.5 to 6.2 rad at 6 s (by seed and sensor
+  pipeline, on the independent truth plant), and its +1 rad steps press
+  the upper stop in 8 of 12 runs; the other 4 never reach it and hold no
+  contact. A stop inside the swing-up's path does not give a fair case:
+  at 5.0 rad every run presses it during the swing-up, but once, for half
+  a second, and 7 of 12 diagnoses see no gap on the held-out third; at
+  4.8 or 5.5 rad, or stiffer (1 u/rad at 5.2 rad, 3 u/rad at 5.4), it
+  turns the swing-up aside and 1 to 4 of 12 runs are not caught at 6 s. A
+  hard stop (the QUBE-Servo's 50 N m/rad, 5 u/rad) would turn the arm
+  angle's noise (2.3 mrad) into a torque noise ten times the residual's
+  floor while in contact, and its damper's jump c phi_dot on contact into
+  one that the noise switches on and off: even the truth's own simulator
+  would miss by far more than noise there;
 * arm cogging 0.002 u (20 mN m, about 1 % of the swing-up's 1.5 N m), 12
   periods per turn (the nominal's: the diagnosis fits amplitude and phase
   at the nominal's period count), phase 0.5 rad. The residual's floor on
@@ -69,8 +75,8 @@ EFFECT_VALUES: dict[str, dict] = {
     "input_limit": {"actuator.limit": 0.12},
     "sensor_offset_pendulum": {"sensor.offset_theta": 0.015},
     "spring_arm": {"spring.stiffness": 0.003},
-    "end_stop_arm": {"end_stop.upper": 6.4, "end_stop.stiffness": 0.3,
-                     "end_stop.damping": 0.01},
+    "end_stop_arm": {"end_stop.lower": -0.8, "end_stop.upper": 6.4,
+                     "end_stop.stiffness": 0.3, "end_stop.damping": 0.01},
     "cogging_arm": {"cogging.amplitude": 0.002, "cogging.phase": 0.5},
     "motor_lag": {"actuator.lag_s": 0.007},
     NONE: {},

@@ -212,7 +212,7 @@ def remeasure_floor(prep: Prepared, values: Mapping) -> Floor:
 
 def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
              mode_names: Mapping[int, str] = {}, progress: Progress = _quiet,
-             null: Optional[NullRecorder] = None) -> Diagnosis:
+             null: Optional[NullRecorder] = None, null_unavailable: str = "") -> Diagnosis:
     """Diagnose ``rec`` against the plant parameter values ``nominal``.
 
     ``null`` records the recording's experiment on another plant. A broad
@@ -224,7 +224,9 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     too; the lead on the recording is judged against that one. Result key
     ``broad_null``: ``nominal_gain_sigma`` (family -> its gain on the
     nominal's run), and for the tie ``lead_sigma``, ``null_lead_sigma`` and
-    ``outcome``. Without ``null`` the constants decide.
+    ``outcome``. Without ``null`` the constants decide, and the tie's
+    ``skipped`` says so, with ``null_unavailable`` (why there is no null,
+    e.g. a log that holds no scenario) where given.
 
     Raises
     ------
@@ -325,7 +327,8 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     if significant:
         choice = search.choose_single(eligible, options.tie_sigma, options.broad_tie_sigma)
         if choice is not None and not choice.ambiguous:
-            choice, broad_null = null_tie(choice, eligible, nominal, options, null, progress)
+            choice, broad_null = null_tie(choice, eligible, nominal, options, null, progress,
+                                          null_unavailable)
         if choice is not None and choice.ambiguous:
             chosen = choice.best
         elif choice is not None:
@@ -569,7 +572,8 @@ def largest_block(stamps: np.ndarray, h: float, holdout_every: int = 3) -> Optio
 
 
 def null_tie(choice: Choice, eligible: list[Scored], nominal: Mapping, options: Options,
-             null: Optional[NullRecorder], progress: Progress) -> tuple[Choice, Optional[dict]]:
+             null: Optional[NullRecorder], progress: Progress,
+             null_unavailable: str = "") -> tuple[Choice, Optional[dict]]:
     """``choice`` judged again where only the broad tie made the simpler effect win.
 
     Returns the choice and what decided it (None where the broad tie did
@@ -587,7 +591,8 @@ def null_tie(choice: Choice, eligible: list[Scored], nominal: Mapping, options: 
     if null is None:
         return choice, {**report, "outcome": broad.SIMPLER, "skipped": (
             f"no re-run of the experiment: the constant broad_tie_sigma "
-            f"({options.broad_tie_sigma:g} sigma) decided")}
+            f"({options.broad_tie_sigma:g} sigma) decided"
+            + (f" ({null_unavailable})" if null_unavailable else ""))}
     progress(f"gap: {top.fit.name} leads {simpler.fit.name} by {lead:.1f} sigma; recording "
              f"the null (the experiment again on {simpler.fit.name}'s fitted plant)")
     null_lead = broad_lead(null(simpler.fit.values), nominal, top.fit.candidates,
