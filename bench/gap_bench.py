@@ -65,7 +65,7 @@ def timed(argv: list[str], timeout: float) -> tuple[float, subprocess.CompletedP
 
 def one_step_pass(bag: Path) -> tuple[float, float, int]:
     """(s to read the bag into a recording, s of one nominal one-step pass, intervals)."""
-    from furuta_bringup.gap_bag import recording_from_bag
+    from furuta_analysis.gap_input import recording_from_bag
     from furuta_bringup.plant_config import plant_values
     from furuta_gap.data import usable_intervals
     from furuta_gap.model import make_context, one_step
@@ -90,7 +90,7 @@ def main() -> int:
     parser.add_argument("--timeout", type=float, default=3600.0,
                         help="of each subprocess, s")
     args = parser.parse_args()
-    furuta = [sys.executable, "-m", "furuta_bringup.cli"]
+    furuta = [sys.executable, "-m", "furuta_cli.cli"]
 
     start = time.perf_counter()
     run = synthesise(args.minutes, args.rate, args.effect, args.seed)

@@ -27,8 +27,8 @@ import numpy as np
 import pytest
 import yaml
 
-from furuta_bringup import bagfile
-from furuta_bringup.bagfile import (TYPESTORE, BagError, SegmentedBagWriter, bag_info,
+from furuta_bag import bagfile
+from furuta_bag.bagfile import (TYPESTORE, BagError, SegmentedBagWriter, bag_info,
                                     read_bag, read_raw)
 
 JS = "/furuta/joint_states"
@@ -203,7 +203,7 @@ def check_prefix(bag: Path, rows) -> tuple[int, list[str]]:
 
 
 def furuta(*args):
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *map(str, args)],
                           capture_output=True, text=True, timeout=300)
 
 

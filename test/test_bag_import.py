@@ -57,8 +57,8 @@ ERROR = "furuta bag import: error: "
 
 # --------------------------------------------------------------------- helpers
 def furuta(*args, timeout=300):
-    """``python -m furuta_bringup.cli ARGS`` as a user would run ``furuta``."""
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *map(str, args)],
+    """``python -m furuta_cli.cli ARGS`` as a user would run ``furuta``."""
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *map(str, args)],
                           capture_output=True, text=True, timeout=timeout,
                           env=dict(os.environ))
 
@@ -188,7 +188,7 @@ def write_mat73(path: Path, variables: dict) -> Path:
 
 def bag_rows(path: Path) -> dict:
     """The states and commands of a bag, and their receive times."""
-    from furuta_bringup.bagfile import read_bag
+    from furuta_bag.bagfile import read_bag
     bag = read_bag(path)
     js = bag.messages["/furuta/joint_states"]
     cmd = bag.messages["/furuta/command"]
@@ -443,7 +443,7 @@ def test_the_gap_diagnosis_of_the_imported_bag_is_the_direct_bags(gap_results):
 def test_the_mat_bags_are_the_direct_bags_recording(imported):
     """The .mat imports (exact doubles) give the diagnosis the same recording as the direct
     bag, to float precision, so its diagnosis is the direct bag's (it is deterministic)."""
-    from furuta_bringup.gap_bag import recording_from_bag
+    from furuta_analysis.gap_input import recording_from_bag
     t, x, u = closed_loop()
     for name in ("mat5", "mat73"):
         rec, _ = recording_from_bag(imported[name][0])
@@ -562,7 +562,7 @@ def test_bad_input_is_one_line_exit_1_and_no_bag(bad_inputs, capsys):
     """Each bad input gives its reason in one line on stderr, exit code 1, nothing on stdout
     and no bag folder (the existing one is left as it was). Run in this process (``furuta``
     is cli.main), and the first once more as a command."""
-    from furuta_bringup import cli
+    from furuta_cli import cli
     for name, (argv, reasons, bag) in bad_inputs.items():
         code = cli.main([str(a) for a in argv])
         out = capsys.readouterr()
@@ -586,7 +586,7 @@ def test_bad_input_is_one_line_exit_1_and_no_bag(bad_inputs, capsys):
 
 def test_a_write_that_fails_midway_leaves_no_bag(tmp_path, monkeypatch):
     """An interruption while the bag is being written removes the folder."""
-    from furuta_bringup import bag_import, bagfile
+    from furuta_bag import bagfile, log_import as bag_import
     t, x, u = closed_loop()
     table = bag_import.Table(kind="test", rows=200, columns={
         "t": t[:200], "a": x[:200, 2], "p": x[:200, 0], "u": u[:200]})
@@ -610,7 +610,7 @@ def test_a_write_that_fails_midway_leaves_no_bag(tmp_path, monkeypatch):
 def test_delimiters_decimal_commas_and_column_numbers(tmp_path):
     """Comma, semicolon (with decimal commas), tab and spaces are told apart; a header or
     none; '#' lines skipped; a short row's last fields are empty."""
-    from furuta_bringup.bag_import import read_csv
+    from furuta_bag.log_import import read_csv
     texts = {"comma": "# c\nt,a,b\n0,1.5,2\n1,2.5,\n",
              "semicolon": "t;a;b\n0;1,5;2\n1;2,5\n",
              "tab": "t\ta\tb\n0\t1.5\t2\n1\t2.5\tNaN\n",
@@ -628,7 +628,7 @@ def test_delimiters_decimal_commas_and_column_numbers(tmp_path):
 def test_held_commands_and_merged_maps():
     """hold() forward-fills and marks; a command-line --rate or --command-scale replaces a
     map's time column or command unit instead of conflicting with it."""
-    from furuta_bringup.bag_import import LogImportError, build_map, hold, merge_maps
+    from furuta_bag.log_import import LogImportError, build_map, hold, merge_maps
     held, mask = hold(np.array([np.nan, 1.0, np.nan, np.nan, 2.0, np.nan]))
     assert np.array_equal(held[1:], [1, 1, 1, 2, 2]) and np.isnan(held[0])
     assert mask.tolist() == [False, False, True, True, False, True]
@@ -645,7 +645,7 @@ def test_the_grid_follows_a_jittery_clock_and_refuses_time_going_back():
     """Times jittering by up to a fifth of a period on a clock 100 ppm off its nominal rate
     keep their slots (no drift over 20000 samples); one time half a period off is one
     jitter warning; a time that goes back is an error naming its row."""
-    from furuta_bringup.bag_import import LogImportError, sample_grid, time_warnings
+    from furuta_bag.log_import import LogImportError, sample_grid, time_warnings
     rng = np.random.default_rng(1)
     n, h = 20000, 0.002 * (1 + 1e-4)
     t = h * np.arange(n) + rng.uniform(-0.2, 0.2, n) * h
@@ -664,7 +664,7 @@ def test_the_grid_follows_a_jittery_clock_and_refuses_time_going_back():
 def test_a_velocity_column_in_another_unit_or_sign_is_warned():
     """Angles in degrees with the arm velocity in rad/s (57 times too small) and the
     pendulum velocity counted the other way: one warning each, naming the option."""
-    from furuta_bringup.bag_import import Table, build_map, convert
+    from furuta_bag.log_import import Table, build_map, convert
     t, x, u = closed_loop()
     k = slice(0, 3000)
     table = Table(kind="test", rows=3000, columns={
@@ -720,7 +720,7 @@ def test_the_test_bag_writer_lands_each_command_before_the_next_state_at_500_hz(
     """test/bag_writer.py's default command delay is a fraction of the period: at 500 Hz a
     fixed 2 ms used to put every command on the next sample."""
     from bag_writer import write_contract_bag
-    from furuta_bringup.bagfile import read_bag
+    from furuta_bag.bagfile import read_bag
     t = np.arange(200) * 0.002
     write_contract_bag(tmp_path / "b", t, np.zeros(200), np.zeros(200), np.arange(200.0))
     bag = read_bag(tmp_path / "b")

@@ -37,8 +37,8 @@ PHASE_KEYS = ("name", "t_start_s", "t_end_s", "phi_rms", "phi_p2p", "phi_mean_er
 
 # --------------------------------------------------------------------- helpers
 def furuta(*args, env=None, timeout=300):
-    """``python -m furuta_bringup.cli ARGS`` as a user would run ``furuta``."""
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *map(str, args)],
+    """``python -m furuta_cli.cli ARGS`` as a user would run ``furuta``."""
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *map(str, args)],
                           capture_output=True, text=True, timeout=timeout,
                           env=dict(os.environ) if env is None else env)
 
@@ -126,7 +126,7 @@ def test_recorded_bag_is_read_by_rosbags_and_mcap_with_the_published_counts(grap
     group, client = graph
     bag = tmp_path / "bag"
     # Short segments, so that the clean stop has several to merge.
-    group.start("recorder", node_argv("furuta_bringup.recorder_node", [],
+    group.start("recorder", node_argv("furuta_recorder.recorder_node", [],
                                       [f"bag_path:={bag}", f"topics:={JS},{CMD}",
                                        "segment_s:=0.2"]))
     status = client.collect(Float64MultiArray, RECORDER_STATUS, RECORD_QOS)
@@ -194,7 +194,7 @@ def test_sigkill_loses_at_most_the_last_second(graph, tmp_path):
     from furuta_common.qos import RECORD_QOS
     group, client = graph
     bag = tmp_path / "bag"
-    recorder = group.start("recorder", node_argv("furuta_bringup.recorder_node", [],
+    recorder = group.start("recorder", node_argv("furuta_recorder.recorder_node", [],
                                                  [f"bag_path:={bag}", f"topics:={JS},{CMD}"]))
     states = client.publisher(JointState, JS, RECORD_QOS)
     commands = client.publisher(Float64MultiArray, CMD, RECORD_QOS)
@@ -277,7 +277,7 @@ def test_bag_play_reproduces_order_and_spacing_over_rate(graph, ros_domain, tmp_
     client.node.create_subscription(JointState, JS, on_state, RECORD_QOS)
     client.node.create_subscription(Float64MultiArray, CMD, other.append, RECORD_QOS)
     started = time.monotonic()
-    play = subprocess.Popen([sys.executable, "-m", "furuta_bringup.cli", "bag", "play",
+    play = subprocess.Popen([sys.executable, "-m", "furuta_cli.cli", "bag", "play",
                              str(bag), "--rate", "2", "--topics", JS, "--json"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=ros_environment(ros_domain))

@@ -13,7 +13,7 @@ def test_bench_reports_latency_and_lockstep_speed_with_baselines(ros_domain):
     """Every period's row has the contract's keys, counts real samples, and carries its
     baseline; the lockstep factor and its in-process baseline are positive numbers."""
     from furuta_common.processes import ros_environment
-    out = subprocess.run([sys.executable, "-m", "furuta_bringup.cli", "bench", "--json",
+    out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "bench", "--json",
                           "--periods", "0.01,0.005", "--seconds", "2", "--lockstep-s", "4"],
                          capture_output=True, text=True, timeout=280,
                          env=ros_environment(ros_domain))
@@ -34,7 +34,7 @@ def test_bench_reports_latency_and_lockstep_speed_with_baselines(ros_domain):
 
 def test_bench_refuses_bad_periods():
     """A period outside the plant's range is refused in one line."""
-    out = subprocess.run([sys.executable, "-m", "furuta_bringup.cli", "bench", "--periods",
+    out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "bench", "--periods",
                           "0.5"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 1
     lines = out.stderr.strip().splitlines()

@@ -35,8 +35,8 @@ CMD = "/furuta/command"
 
 # --------------------------------------------------------------------- helpers
 def furuta(*args, env=None, timeout=180):
-    """``python -m furuta_bringup.cli ARGS`` as a user would run ``furuta``."""
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *map(str, args)],
+    """``python -m furuta_cli.cli ARGS`` as a user would run ``furuta``."""
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *map(str, args)],
                           capture_output=True, text=True, timeout=timeout,
                           env=dict(os.environ) if env is None else env)
 
@@ -117,7 +117,8 @@ def test_gap_refuses_an_impossible_output_folder_before_the_diagnosis(bag, env):
 
 def test_an_unchecked_os_error_is_one_line(monkeypatch, capsys):
     """The last resort in cli.main: an OSError no verb checked is its file and reason."""
-    from furuta_bringup import cli, verb_model
+    from furuta_cli import cli
+    from furuta_cli.verbs import model as verb_model
 
     def fails(args):
         raise FileNotFoundError(2, "No such file or directory", "/some/where.yaml")
@@ -293,7 +294,8 @@ def test_the_help_says_what_widening_discovery_exposes():
 
 def _seen_by_the_verb(monkeypatch, argv: list[str]) -> dict:
     """Run cli.main(argv) in process with ``model``'s run replaced by a spy of os.environ."""
-    from furuta_bringup import cli, verb_model
+    from furuta_cli import cli
+    from furuta_cli.verbs import model as verb_model
     from furuta_common import processes
     seen = {}
     # The chosen range is process-wide: put it back for the tests that follow.
@@ -406,7 +408,7 @@ def test_a_stop_signal_runs_the_cleanup_and_exits_130(verb, sig, env, tmp_path):
     env = dict(env, FURUTA_TEST_TAG=tag.split("=", 1)[1])
     err_path = tmp_path / "stderr.txt"
     with open(err_path, "w") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "furuta_bringup.cli", *map(str, argv)],
+        proc = subprocess.Popen([sys.executable, "-m", "furuta_cli.cli", *map(str, argv)],
                                 stdout=subprocess.PIPE, stderr=err, text=True, env=env,
                                 cwd=tmp_path, start_new_session=True)
     try:

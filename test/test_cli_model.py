@@ -10,7 +10,7 @@ from conftest import PARAMS
 
 
 def furuta(*args):
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *args],
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *args],
                           capture_output=True, text=True, timeout=60)
 
 

@@ -27,8 +27,8 @@ def isolated_env(ros_domain, monkeypatch):
 
 def _run(tmp_path, scenario_doc, seed=0):
     """Run the graph with a recorder; the signals come from the bag (every sample)."""
-    from furuta_bringup.analysis import signals_from_bag
-    from furuta_bringup.bagfile import read_bag
+    from furuta_analysis.analyze import signals_from_bag
+    from furuta_bag.bagfile import read_bag
     from furuta_bringup.runner import RunOptions, run_graph
     from furuta_bringup.scenario import parse_scenario
     scenario = parse_scenario(scenario_doc)
@@ -125,7 +125,7 @@ def test_nan_state_and_silent_sensor_give_zero_command(graph):
 
 
 def furuta(*args, env=None):
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *args],
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *args],
                           capture_output=True, text=True, timeout=300, env=env)
 
 

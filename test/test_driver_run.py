@@ -9,7 +9,7 @@ pytestmark = pytest.mark.graph
 
 
 def _furuta(*args, env, timeout=300):
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *map(str, args)],
                           capture_output=True, text=True, timeout=timeout, env=env)
 
 
@@ -18,8 +18,8 @@ def test_swing_up_and_balance_through_the_driver_and_the_emulator(ros_domain, tm
     """As on the simulated plant: caught, then |theta| small for the whole balance phase;
     the bag says it came from the driver and holds what went to the motor."""
     from furuta_common.processes import ros_environment
-    from furuta_bringup.analysis import signals_from_bag
-    from furuta_bringup.bagfile import read_bag
+    from furuta_analysis.analyze import signals_from_bag
+    from furuta_bag.bagfile import read_bag
     env = ros_environment(ros_domain)
     bag = tmp_path / "driver_run"
     out = _furuta("run", "--plant", "driver", "--scenario", "balance", "--bag", bag, "--json",

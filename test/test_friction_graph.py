@@ -8,11 +8,11 @@ import os
 import pytest
 
 from conftest import next_domain
-from furuta_bringup.analysis import signals_from_bag
-from furuta_bringup.bagfile import read_bag
+from furuta_analysis.analyze import signals_from_bag
+from furuta_bag.bagfile import read_bag
 from furuta_bringup.runner import RunOptions, run_graph
 from furuta_bringup.scenario import load_scenario, parse_scenario
-from furuta_bringup.summary import summarise
+from furuta_analysis.summary import summarise
 from furuta_sim.effects import SEED_NOISE_SIGMA
 
 pytestmark = pytest.mark.graph

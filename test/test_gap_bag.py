@@ -44,8 +44,8 @@ CONTRACT_DATA = ("intervals", "usable", "irregular", "missing_samples", "non_fin
 
 # --------------------------------------------------------------------- helpers
 def furuta(*args, env=None, timeout=600):
-    """``python -m furuta_bringup.cli ARGS`` as a user would run ``furuta``."""
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *map(str, args)],
+    """``python -m furuta_cli.cli ARGS`` as a user would run ``furuta``."""
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *map(str, args)],
                           capture_output=True, text=True, timeout=timeout,
                           env=dict(os.environ) if env is None else env)
 
@@ -415,7 +415,7 @@ def test_a_recorded_spring_is_found_and_the_closed_loop_rerun_matches(tmp_path):
     recorded = json.loads(out.stdout)
 
     # The broad family's null replays this bag's own scenario in process.
-    from furuta_bringup.gap_bag import null_of_bag, recording_from_bag
+    from furuta_analysis.gap_input import null_of_bag, recording_from_bag
     rec, contents = recording_from_bag(bag)
     null, why = null_of_bag(contents, rec)
     assert null is not None, why

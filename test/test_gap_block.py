@@ -75,7 +75,7 @@ def short_bag(tmp_path_factory, short_run):
 
 
 def furuta(*args):
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *map(str, args)],
                           capture_output=True, text=True, timeout=300)
 
 

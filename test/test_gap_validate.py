@@ -24,7 +24,7 @@ def validation(tmp_path_factory):
     from furuta_common.processes import ros_environment
     work = tmp_path_factory.mktemp("gap_validate")
     env = dict(ros_environment(next_domain()))
-    out = subprocess.run([sys.executable, "-m", "furuta_bringup.cli", "gap", "validate",
+    out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "gap", "validate",
                           "--seeds", str(SEEDS), "--work", str(work), "--json"],
                          capture_output=True, text=True, timeout=2700, env=env)
     assert out.returncode == 0, out.stderr[-3000:]

@@ -24,7 +24,7 @@ REL = 1e-12
 
 
 def furuta(*args):
-    return subprocess.run([sys.executable, "-m", "furuta_bringup.cli", *args],
+    return subprocess.run([sys.executable, "-m", "furuta_cli.cli", *args],
                           capture_output=True, text=True, timeout=60)
 
 
@@ -321,7 +321,7 @@ BAD = [
 def test_bad_descriptions_are_refused_in_one_line(tmp_path, capsys, text, key):
     # In process (the command's own main): a process per case would take minutes;
     # test_nothing_is_written_for_a_refused_file runs the real command.
-    from furuta_bringup.cli import main
+    from furuta_cli.cli import main
     rig = tmp_path / "rig.yaml"
     rig.write_text(text)
     out = tmp_path / "out.yaml"

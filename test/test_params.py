@@ -47,7 +47,7 @@ def test_duplicate_names_are_refused():
 
 
 def test_defaults_files_are_generated_from_the_tables():
-    out = subprocess.run([sys.executable, "-m", "furuta_bringup.cli", "params",
+    out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "params",
                           "--check", str(PARAMS)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
 

@@ -14,10 +14,10 @@ def test_a_realtime_run_holds_the_plant_until_the_scenario_starts(ros_domain, tm
     """The plant stands silent at rest while the graph connects: the first recorded
     state is the hanging pendulum just after t = 0, and the swing-up is timed from there."""
     from furuta_common.processes import ros_environment
-    from furuta_bringup.analysis import signals_from_bag
-    from furuta_bringup.bagfile import read_bag
+    from furuta_analysis.analyze import signals_from_bag
+    from furuta_bag.bagfile import read_bag
     bag = tmp_path / "realtime_run"
-    out = subprocess.run([sys.executable, "-m", "furuta_bringup.cli", "run", "--realtime",
+    out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "run", "--realtime",
                           "--scenario", "balance", "--bag", str(bag), "--json"],
                          capture_output=True, text=True, timeout=240,
                          env=ros_environment(ros_domain))

@@ -4,7 +4,7 @@ import sys
 
 import pytest
 
-from furuta_bringup.output import CliError
+from furuta_bringup.errors import RunError
 from furuta_bringup.runner import RunOptions, node_values
 from furuta_bringup.scenario import load_scenario
 
@@ -19,7 +19,7 @@ def options(tmp_path, **kwargs):
     ("furuta_sim.start_held=false", "held until the scenario's start"),
 ])
 def test_a_set_of_what_the_run_decides_is_refused(tmp_path, setting, option):
-    with pytest.raises(CliError, match=option) as info:
+    with pytest.raises(RunError, match=option) as info:
         node_values(options(tmp_path, sets=[setting]))
     assert "\n" not in str(info.value) and setting in str(info.value)
 
@@ -42,7 +42,7 @@ def test_a_params_file_that_disagrees_is_overridden_with_a_warning(tmp_path, cap
 
 def test_the_command_line_refuses_in_one_line_before_starting_anything(tmp_path):
     bag = tmp_path / "bag"
-    out = subprocess.run([sys.executable, "-m", "furuta_bringup.cli", "run", "--scenario",
+    out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "run", "--scenario",
                           "step", "--set", "furuta_sim.clock_mode=realtime", "--bag", str(bag)],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 1 and out.stdout == ""

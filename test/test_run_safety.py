@@ -20,7 +20,7 @@ pytestmark = pytest.mark.graph
 def start_run(tmp_path, env, *args):
     """``furuta run ... --bag tmp/bag`` in the background, stderr to a file."""
     err = open(tmp_path / "stderr.txt", "wb")
-    proc = subprocess.Popen([sys.executable, "-m", "furuta_bringup.cli", "run", *args,
+    proc = subprocess.Popen([sys.executable, "-m", "furuta_cli.cli", "run", *args,
                              "--bag", str(tmp_path / "bag")], env=env, stdout=subprocess.PIPE,
                             stderr=err, stdin=subprocess.DEVNULL)
     return proc
@@ -90,7 +90,7 @@ def nodes_of(proc):
 
 
 def test_sigterm_stops_the_run_as_ctrl_c_does(tmp_path, run_env):
-    from furuta_bringup.bagfile import read_bag
+    from furuta_bag.bagfile import read_bag
     proc = start_run(tmp_path, run_env, "--scenario", "seed")
     try:
         wait_for_line(proc, tmp_path, "graph up")
@@ -120,7 +120,7 @@ def test_sigterm_stops_the_run_as_ctrl_c_does(tmp_path, run_env):
 
 
 def test_a_node_that_dies_ends_the_run_naming_it(tmp_path, run_env):
-    from furuta_bringup.bagfile import read_bag
+    from furuta_bag.bagfile import read_bag
     proc = start_run(tmp_path, run_env, "--scenario", "balance", "--realtime")
     try:
         wait_for_line(proc, tmp_path, "graph up")

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from furuta_bringup.scenario import parse_scenario
-from furuta_bringup.signals import RunSignals
-from furuta_bringup.summary import TRUE_COVERAGE, summarise
+from furuta_analysis.signals import RunSignals
+from furuta_analysis.summary import TRUE_COVERAGE, summarise
 from furuta_sim.plant_params import PLANT_TABLE
 
 PERIOD_S = 0.01

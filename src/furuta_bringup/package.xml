@@ -3,7 +3,7 @@
 <package format="3">
   <name>furuta_bringup</name>
   <version>0.1.0</version>
-  <description>The furuta command: runs, scenarios, recording, analysis and the demo.</description>
+  <description>Runs of the node graph: scenarios, the run engine (nodes as processes, parameter changes through their services), in-process runs on the truth plant, the gap validations and the bench.</description>
   <maintainer email="dev@furuta.invalid">Furuta developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,6 +11,11 @@
   <exec_depend>furuta_sim</exec_depend>
   <exec_depend>furuta_control</exec_depend>
   <exec_depend>furuta_friction</exec_depend>
+  <exec_depend>furuta_driver</exec_depend>
+  <exec_depend>furuta_gap</exec_depend>
+  <exec_depend>furuta_bag</exec_depend>
+  <exec_depend>furuta_recorder</exec_depend>
+  <exec_depend>furuta_analysis</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -19,12 +19,7 @@ setup(
     zip_safe=True,
     maintainer='Furuta developers',
     maintainer_email='dev@furuta.invalid',
-    description='The furuta command: runs, scenarios, recording, analysis and the demo.',
+    description='Runs of the node graph: scenarios, the run engine, in-process runs, validations, the bench.',
     license='Apache-2.0',
-    entry_points={
-        'console_scripts': [
-            'furuta = furuta_bringup.cli:main',
-            'furuta_recorder = furuta_bringup.recorder_node:main'
-        ],
-    },
+    entry_points={'console_scripts': []},
 )

@@ -9,6 +9,7 @@
 
   <exec_depend>furuta_common</exec_depend>
   <exec_depend>furuta_sim</exec_depend>
+  <exec_depend>furuta_friction</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

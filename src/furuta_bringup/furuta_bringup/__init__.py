@@ -1,3 +1,3 @@
-"""The furuta command: runs, scenarios, recording, analysis and the demo."""
+"""Runs of the node graph: scenarios, the run engine, in-process runs, validations, the bench."""
 
 __version__ = "0.1.0"

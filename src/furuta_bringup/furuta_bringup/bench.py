@@ -41,7 +41,8 @@ from .runner import CONTROLLER_NODE, PLANT_NODE, write_params
 from .tables import TABLES
 
 
-def _quantiles(values_s: np.ndarray) -> dict:
+def quantiles(values_s: np.ndarray) -> dict:
+    """Median, 99th percentile and largest of times given in s, in us."""
     us = np.asarray(values_s) * 1e6
     return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
             "max_us": float(np.max(us))}
@@ -130,7 +131,7 @@ def loop_latency(period_s: float, seconds: float, work: Path, env: dict) -> dict
         group.stop()
     lateness, measured_period, skipped = grid_lateness(np.array(states), period_s)
     echo = np.array(echoes)
-    out = {"period_s": period_s, "samples": int(lateness.size), **_quantiles(lateness),
+    out = {"period_s": period_s, "samples": int(lateness.size), **quantiles(lateness),
            "measured_period_s": measured_period, "skipped_ticks": skipped,
            "deadline_misses": int(np.sum(echo > period_s)),
            "echo_median_us": float(np.median(echo) * 1e6),

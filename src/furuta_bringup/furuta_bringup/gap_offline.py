@@ -23,8 +23,12 @@ import numpy as np
 
 from furuta_control.control_params import (CONTROL_TABLE, DESIGN_INPUTS, Design,
                                            config_from_values)
+from furuta_analysis.analyze import scenario_of
+from furuta_analysis.gap_input import recorded_node_values
+from furuta_bag.bagfile import BagContents
 from furuta_control.controller import OFF, Controller
 from furuta_gap.data import Recording
+from furuta_gap.diagnose import NullRecorder
 from furuta_gap.sensor_pipelines import PipelineConfig, make_pipeline
 from furuta_gap.truth_plant import TruthPlant
 
@@ -235,3 +239,22 @@ def null_recorder(*, scenario: Union[str, Scenario], h: float,
                               controller_values=controller_values)
 
     return record
+
+
+def null_of_bag(bag: BagContents, rec: Recording) -> tuple[Optional[NullRecorder], str]:
+    """The broad family's null for a bag (:func:`null_recorder`).
+
+    Its scenario played in process with its own controller values, at its
+    sample period; (None, why) for a bag that holds no scenario (a rig's
+    imported log) or one that cannot be run in process.
+    """
+    scenario = scenario_of(bag)
+    if scenario is None:
+        return None, "the bag holds no scenario to play again"
+    try:
+        scenario_changes(scenario)
+    except ValueError as exc:
+        return None, str(exc)
+    controller = (recorded_node_values(bag) or {}).get(CONTROL_TABLE.node, {})
+    return null_recorder(scenario=scenario, h=rec.sample_period,
+                         controller_values=controller), ""

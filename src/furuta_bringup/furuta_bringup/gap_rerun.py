@@ -14,9 +14,9 @@ from typing import Callable, Mapping, Optional
 
 from furuta_sim.plant_params import PLANT_TABLE
 
-from .analysis import analyze_bag, scenario_of
-from .bagfile import BagContents
-from .gap_bag import recorded_node_values
+from furuta_analysis.analyze import analyze_bag, scenario_of
+from furuta_bag.bagfile import BagContents
+from furuta_analysis.gap_input import recorded_node_values
 from .runner import CONTROLLER_NODE, ESTIMATOR_NODE, RunOptions, run_graph
 from .tables import TABLES
 

@@ -31,7 +31,7 @@ from furuta_gap.errors import GapError
 from furuta_gap.truth_plant import EXTRA_KEYS
 from furuta_sim.plant_params import PLANT_TABLE
 
-from .gap_bag import recording_from_bag
+from furuta_analysis.gap_input import recording_from_bag
 from .plant_config import plant_values
 from .runner import RunOptions, run_graph
 from .scenario import load_scenario

@@ -6,7 +6,7 @@ from typing import Any, Sequence
 from furuta_common.params import ParamError, load_yaml_parameters
 from furuta_sim.plant_params import PLANT_TABLE
 
-from .output import CliError
+from .errors import RunError
 
 
 def plant_values(files: Sequence[str] = (), overrides: dict[str, Any] | None = None) -> dict:
@@ -16,4 +16,4 @@ def plant_values(files: Sequence[str] = (), overrides: dict[str, Any] | None = N
         values.update(overrides or {})
         return PLANT_TABLE.resolve(values)
     except ParamError as exc:
-        raise CliError(str(exc)) from None
+        raise RunError(str(exc)) from None

@@ -42,12 +42,13 @@ from furuta_common.graph import GraphClient, GraphError
 from furuta_common.params import ParamError, load_yaml_parameters
 from furuta_common.processes import ProcessGroup
 from furuta_common.qos import CLOCK_QOS, LATCHED_QOS, RECORD_QOS
+from furuta_common.console import progress
 from furuta_common.yaml_numbers import load_yaml
+from furuta_recorder.recorder_params import TOPIC_TYPES
 
-from .output import CliError, progress
+from .errors import RunError
 from .paths import params_dir
 from .scenario import Scenario
-from .recorder_params import TOPIC_TYPES
 from .tables import TABLES
 
 PLANT_NODE = "furuta_sim"
@@ -60,7 +61,7 @@ _NODE_MODULES = {PLANT_NODE: "furuta_sim.plant_node",
                  DRIVER_NODE: "furuta_driver.driver_node",
                  CONTROLLER_NODE: "furuta_control.controller_node",
                  ESTIMATOR_NODE: "furuta_friction.estimator_node"}
-_RECORDER_MODULE = "furuta_bringup.recorder_node"
+_RECORDER_MODULE = "furuta_recorder.recorder_node"
 _EMULATOR_MODULE = "furuta_driver.emulator"
 
 
@@ -106,9 +107,9 @@ def parse_set(text: str) -> tuple[str, str, Any]:
     key, sep, raw = text.partition("=")
     node, dot, param = key.partition(".")
     if not (sep and dot and node and param):
-        raise CliError(f"--set {text!r}: expected NODE.PARAM=VALUE")
+        raise RunError(f"--set {text!r}: expected NODE.PARAM=VALUE")
     if node not in TABLES:
-        raise CliError(f"--set {text!r}: unknown node {node!r} (known: {', '.join(TABLES)})")
+        raise RunError(f"--set {text!r}: unknown node {node!r} (known: {', '.join(TABLES)})")
     return node, param, load_yaml(raw)
 
 
@@ -135,7 +136,7 @@ def node_values(options: RunOptions) -> dict[str, dict[str, Any]]:
             values.update(run_specific.get(node, {}))
             result[node] = TABLES[node].resolve(values)
         except ParamError as exc:
-            raise CliError(f"{node}: {exc}") from None
+            raise RunError(f"{node}: {exc}") from None
     return result
 
 
@@ -153,12 +154,12 @@ def _check_run_specific(options: RunOptions, sets: dict, run_specific: dict) -> 
             if name in asked and asked[name] != value:
                 text = next((t for t in options.sets if t.startswith(f"{node}.{name}=")),
                             f"{node}.{name}={asked[name]}")
-                raise CliError(f"--set {text}: furuta run sets {name} itself ({value}); "
+                raise RunError(f"--set {text}: furuta run sets {name} itself ({value}); "
                                f"{_RUN_SPECIFIC_OPTIONS[name]}")
         try:
             from_files = load_yaml_parameters([Path(f) for f in options.param_files], node)
         except ParamError as exc:
-            raise CliError(f"{node}: {exc}") from None
+            raise RunError(f"{node}: {exc}") from None
         for name, value in forced.items():
             if name in from_files and from_files[name] != value:
                 progress(f"furuta run: warning: a --params file sets {node}.{name}="
@@ -177,7 +178,7 @@ def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
 
     Returns facts of the run (wall time, real-time factor, parameter file)
     and every node's start-up parameter values; the signals are in the bag
-    (``options.bag_path``), read with :func:`furuta_bringup.analysis.signals_from_bag`.
+    (``options.bag_path``), read with :func:`furuta_analysis.analyze.signals_from_bag`.
     """
     values = node_values(options)            # refusals before anything is made
     options.run_dir.mkdir(parents=True, exist_ok=True)
@@ -227,7 +228,7 @@ def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
             client.watch = None         # the recorder is watched by the drain itself
             _drain_recorder(client, group, collected, _expected_states(options, values))
     except GraphError as exc:
-        raise CliError(f"{exc}{_logs(group, exc)}") from None
+        raise RunError(f"{exc}{_logs(group, exc)}") from None
     finally:
         with _shielded():
             if client is not None:

@@ -7,7 +7,7 @@ from furuta_driver.driver_params import DRIVER_TABLE
 from furuta_friction.estimator_params import ESTIMATOR_TABLE
 from furuta_sim.plant_params import PLANT_TABLE
 
-from .recorder_params import RECORDER_TABLE
+from furuta_recorder.recorder_params import RECORDER_TABLE
 
 TABLES: dict[str, ParamTable] = {t.node: t for t in (PLANT_TABLE, DRIVER_TABLE, CONTROL_TABLE,
                                                      ESTIMATOR_TABLE, RECORDER_TABLE)}

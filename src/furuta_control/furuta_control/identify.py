@@ -63,6 +63,8 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Optional, Sequence
 
+from furuta_common.scenario import Phase
+
 #: What the controller does after the program's end.
 DONE = "done"
 
@@ -228,15 +230,6 @@ class Setpoint:
 
 
 @dataclass(frozen=True)
-class ProgramPhase:
-    """One phase's name and its window from the program's start, s."""
-
-    name: str
-    start_s: float
-    end_s: float
-
-
-@dataclass(frozen=True)
 class _Segment:
     phase: str
     start: float
@@ -302,13 +295,13 @@ class IdentifyProgram:
         self._calm()
         self._excite()
         self._hold("decay", c.decay_s, 0.0, _STIFF)
-        phases: list[ProgramPhase] = []
+        phases: list[Phase] = []
         for s in self._segments:
             if phases and phases[-1].name == s.phase:
-                phases[-1] = ProgramPhase(s.phase, phases[-1].start_s, s.start + s.length)
+                phases[-1] = Phase(s.phase, phases[-1].start_s, s.start + s.length)
             elif s.length > 0.0:
-                phases.append(ProgramPhase(s.phase, s.start, s.start + s.length))
-        self.phases: tuple[ProgramPhase, ...] = tuple(phases)
+                phases.append(Phase(s.phase, s.start, s.start + s.length))
+        self.phases: tuple[Phase, ...] = tuple(phases)
         self._starts = [s.start for s in self._segments]
 
     @property

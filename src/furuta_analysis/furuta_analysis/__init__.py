@@ -1,0 +1,1 @@
+"""A recorded run's signals, metrics and HTML reports, and the gap diagnosis's inputs (no rclpy)."""
