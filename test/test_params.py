@@ -52,6 +52,19 @@ def test_defaults_files_are_generated_from_the_tables():
     assert out.returncode == 0, out.stderr
 
 
+def test_the_parameters_page_is_generated_from_the_tables(tmp_path):
+    from furuta_bringup.tables import TABLES, parameters_markdown
+    page = PARAMS.parent / "docs" / "parameters.md"
+    assert page.read_text() == parameters_markdown(), \
+        "docs/parameters.md is stale: furuta params --doc docs/parameters.md"
+    for node, table in TABLES.items():
+        assert f"## {node}" in page.read_text()
+        assert all(f"| `{s.name}` |" in page.read_text() for s in table)
+    out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "params", "--doc",
+                          str(tmp_path / "p.md")], capture_output=True, text=True)
+    assert out.returncode == 0 and (tmp_path / "p.md").read_text() == parameters_markdown()
+
+
 @pytest.mark.parametrize("name", ["furuta_sim.yaml", "seed_like_plant.yaml"])
 def test_every_params_file_is_valid_for_its_node(name):
     doc = yaml.safe_load((PARAMS / name).read_text())

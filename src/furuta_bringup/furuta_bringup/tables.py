@@ -19,3 +19,40 @@ def defaults_yaml(table: ParamTable) -> str:
               f"# `furuta params --write params`; do not edit, override in another file.\n"
               + table.comments())
     return table.to_yaml(header=header)
+
+
+def _cell(text: str) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _range(spec) -> str:
+    if spec.choices:
+        return ", ".join(f"`{c}`" for c in spec.choices)
+    if spec.min_value is None and spec.max_value is None:
+        return ""
+    low = "" if spec.min_value is None else f"{spec.min_value:g}"
+    high = "" if spec.max_value is None else f"{spec.max_value:g}"
+    return f"[{low}, {high}]"
+
+
+def _when(spec) -> str:
+    if spec.read_only:
+        return "at start"
+    return "inactive only" if spec.fixed_while_active else "live"
+
+
+def parameters_markdown() -> str:
+    """docs/parameters.md: every node's table as Markdown (``furuta params --doc``)."""
+    lines = ["# The nodes' parameters", "",
+             "Generated from each node's parameter table by `furuta params --doc "
+             "docs/parameters.md`; do not edit (a test fails when it is stale). "
+             "*when*: `live` through the parameter services (`ros2 param set`), `at start` "
+             "only (read-only), `inactive only` while the driver is not active.", ""]
+    for node, table in TABLES.items():
+        lines += [f"## {node}", "", "| name | default | unit | range | when | description |",
+                  "|---|---|---|---|---|---|"]
+        for spec in table:
+            lines.append(f"| `{spec.name}` | `{_cell(spec.default)}` | {_cell(spec.unit)} | "
+                         f"{_cell(_range(spec))} | {_when(spec)} | {_cell(spec.description)} |")
+        lines.append("")
+    return "\n".join(lines)

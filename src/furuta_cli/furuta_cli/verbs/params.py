@@ -4,9 +4,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from furuta_bringup.tables import TABLES, defaults_yaml, parameters_markdown
+from furuta_cli.checks import writable_dir, writable_file
 from furuta_cli.output import CliError, emit
-from furuta_bringup.tables import TABLES, defaults_yaml
-from furuta_cli.checks import writable_dir
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -14,6 +14,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--write", metavar="DIR", help="write <node>.yaml defaults into DIR")
     parser.add_argument("--check", metavar="DIR",
                         help="fail if DIR's <node>.yaml differ from the tables")
+    parser.add_argument("--doc", metavar="FILE",
+                        help="write every table as Markdown (docs/parameters.md)")
     parser.set_defaults(run=run)
 
 
@@ -23,6 +25,12 @@ def run(args: argparse.Namespace) -> int:
         writable_dir(args.write, "--write")
     if args.check and not Path(args.check).is_dir():
         raise CliError(f"--check {args.check}: no such folder")
+    if args.doc:
+        writable_file(args.doc, "--doc")
+        try:
+            Path(args.doc).write_text(parameters_markdown())
+        except OSError as exc:
+            raise CliError(f"--doc {args.doc}: cannot write: {exc.strerror or exc}") from None
     stale = []
     for node, table in TABLES.items():
         text = defaults_yaml(table)
