@@ -415,7 +415,8 @@ def test_a_recorded_spring_is_found_and_the_closed_loop_rerun_matches(tmp_path):
     recorded = json.loads(out.stdout)
 
     # The broad family's null replays this bag's own scenario in process.
-    from furuta_analysis.gap_input import null_of_bag, recording_from_bag
+    from furuta_analysis.gap_input import recording_from_bag
+    from furuta_bringup.gap_offline import null_of_bag
     rec, contents = recording_from_bag(bag)
     null, why = null_of_bag(contents, rec)
     assert null is not None, why
