@@ -1,1 +1,1 @@
-"""The ``furuta`` command: argparse, one module per verb, output; the work is in the packages below."""
+"""The ``furuta`` command: argparse, one module per verb, output (the work is below it)."""

@@ -21,10 +21,11 @@ from furuta_common.msgs import float_array, message_class
 from furuta_common.qos import RECORD_QOS, STATUS_QOS
 from furuta_common.topics import JOINT_STATES, RECORDER_STATUS, RECORDER_STATUS_LAYOUT
 from std_msgs.msg import Float64MultiArray
+from furuta_bag.bagfile import BagError, SegmentedBagWriter
 from furuta_common.ros_params import NodeParameters
 
-from furuta_bag.bagfile import BagError, SegmentedBagWriter
 from .recorder_params import RECORDER_TABLE, TOPIC_TYPES
+
 
 class RecorderNode(Node):
     """Records topics to a bag (see module docstring)."""
