@@ -28,11 +28,7 @@ def _cell(text: str) -> str:
 def _range(spec) -> str:
     if spec.choices:
         return ", ".join(f"`{c}`" for c in spec.choices)
-    if spec.min_value is None and spec.max_value is None:
-        return ""
-    low = "" if spec.min_value is None else f"{spec.min_value:g}"
-    high = "" if spec.max_value is None else f"{spec.max_value:g}"
-    return f"[{low}, {high}]"
+    return spec.range_text()
 
 
 def _when(spec) -> str:

@@ -76,13 +76,19 @@ class ParamSpec:
         """The Python type of the value (``bool``, ``int``, ``float``, ``str``, ``list``)."""
         return type(self.default)
 
+    def range_text(self) -> str:
+        """The inclusive range as ``[min, max]`` (``-inf``/``inf`` for an open end); '' if none."""
+        if self.min_value is None and self.max_value is None:
+            return ""
+        return f"[{_fmt(self.min_value, '-inf')}, {_fmt(self.max_value)}]"
+
     def describe(self) -> str:
         """Description with unit and range, as ROS tools show it."""
         text = self.description
         if self.unit:
             text += f" [{self.unit}]"
-        if self.min_value is not None or self.max_value is not None:
-            text += f" range [{_fmt(self.min_value, '-inf')}, {_fmt(self.max_value)}]"
+        if self.range_text():
+            text += f" range {self.range_text()}"
         if self.choices:
             text += " one of " + "|".join(self.choices)
         if self.read_only:
