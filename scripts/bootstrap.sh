@@ -19,6 +19,16 @@ _furuta_python() {
   return 1
 }
 
+# The project's packages from an earlier install go first: a console script that
+# moved to another package (furuta: furuta_bringup -> furuta_cli) is otherwise
+# deleted by the old package's uninstall after the new one wrote it.
+_furuta_uninstall_old() {
+  local old
+  old=$("$FURUTA_VENV/bin/python" -m pip list --disable-pip-version-check --format=freeze \
+        | sed -n 's/^\(furuta[-_][a-z_-]*\)==.*/\1/p')
+  [ -z "$old" ] || "$FURUTA_VENV/bin/python" -m pip uninstall -y $old
+}
+
 _furuta_bootstrap() {
   local stamp="$FURUTA_VENV/.furuta-installed" want
   want=$(cd "$FURUTA_ROOT" && cat requirements.lock src/*/setup.py src/*/setup.cfg | sha256sum)
@@ -34,6 +44,7 @@ _furuta_bootstrap() {
            pip==26.3 setuptools==65.5.0 wheel==0.48.0 &&
          "$FURUTA_VENV/bin/python" -m pip install --disable-pip-version-check \
            -r "$FURUTA_ROOT/requirements.lock" &&
+         _furuta_uninstall_old &&
          "$FURUTA_VENV/bin/python" -m pip install --disable-pip-version-check \
            --no-deps --no-build-isolation "${args[@]}"; } >"$log" 2>&1; then
     tail -n 30 "$log" >&2
