@@ -16,7 +16,8 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) 
     """Create the node from ``factory`` and spin it until SIGINT, SIGTERM or shutdown.
 
     Start-up errors in the parameters end the process with a one-line reason
-    on stderr and exit code 2. The node is destroyed and the context shut
+    on stderr and exit code 2. An error raised once the context has been shut
+    down (a signal racing the executor) counts as the clean stop it is. The node is destroyed and the context shut
     down on every path.
     """
     rclpy.init(args=args)
@@ -30,6 +31,14 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) 
     except (ParamError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         code = 2
+    except Exception:
+        # rclpy's SIGINT/SIGTERM handler shuts the context down from another
+        # thread; if that lands between the executor's check and its wait set,
+        # spin raises RCLError ("context is not valid") instead of
+        # ExternalShutdownException. After a shutdown that is the signal's
+        # clean stop; with the context still valid it is a real fault.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
