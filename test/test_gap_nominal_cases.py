@@ -162,7 +162,8 @@ def _diagnosis(verdict: str, report=None) -> SimpleNamespace:
     if report is not None:
         row[RIGID_BODY] = report
     return SimpleNamespace(augmented={}, result={"verdict": verdict, "effects": [row],
-                                                 "gap": {"significance_sigma": 30.0}})
+                                                 "gap": {"significance_sigma": 30.0},
+                                                 "floor_check": {"below_floor": []}})
 
 
 def test_rows_check_the_fitted_inertial_parameters_defensively():

@@ -22,10 +22,11 @@ from furuta_control.controller import Controller
 from furuta_control.offline import run_closed_loop
 from furuta_gap.candidates import AMBIGUOUS, NONE, UNEXPLAINED
 from furuta_gap.data import DELAY_HISTORY, Recording
-from furuta_gap.diagnose import diagnose
+from furuta_gap.diagnose import diagnose, held_out
 from furuta_sim.plant_params import PLANT_TABLE, plant_from_values
 
 H = 0.01
+NOISE_KEYS = ("noise.theta", "noise.theta_dot", "noise.phi", "noise.phi_dot")
 
 
 def _reference(t: float) -> float:
@@ -107,7 +108,7 @@ def test_the_nominal_files_noise_levels_do_not_change_verdict_or_values():
     results = []
     for scale in (0.5, 1.0, 2.0):
         nominal = _nominal()
-        for key in ("noise.theta", "noise.theta_dot", "noise.phi", "noise.phi_dot"):
+        for key in NOISE_KEYS:
             nominal[key] *= scale
         results.append(diagnose(rec, nominal).result)
     verdicts = {r["verdict"] for r in results}
@@ -123,3 +124,49 @@ def test_nominal_data_get_none_and_no_reduction_figure():
     assert r["verdict"] == NONE
     assert not r["gap"]["significant"]
     assert all(e["heldout_reduction"] is None for e in r["effects"])
+
+
+def _noisy_off_the_floor(truth: dict, held_out_scale: float, other_scale: float) -> Recording:
+    """A run recorded without noise, then given the nominal's Gaussian noise times
+    ``held_out_scale`` on the held-out blocks and ``other_scale`` elsewhere."""
+    quiet = {k: 0.0 for k in NOISE_KEYS}
+    rec = _record({**truth, **quiet})
+    sigma = np.array([_nominal()[k] for k in NOISE_KEYS])
+    scale = np.where(held_out(rec.t, 1.0, 3), held_out_scale, other_scale)[:, None]
+    x = rec.x + np.random.default_rng(5).standard_normal(rec.x.shape) * sigma * scale
+    return Recording(rec.t, x, rec.u, rec.mode)
+
+
+def test_a_fit_that_leaves_less_than_the_floor_gets_no_name():
+    """The quick version of the backlash case below: the held-out rows carry a third
+    of the noise the floor was measured with, so input_gain's fit (the truth's
+    effect) leaves several sigma less than the floor. The floor is then no measure
+    of the gap and of a share of it: ``unexplained``, saying so. The same noise on a
+    nominal plant removes nothing and stays ``none``; with even noise the
+    verdict is input_gain."""
+    r = diagnose(_noisy_off_the_floor({"actuator.gain": 1.1}, 0.3, 1.6), _nominal()).result
+    assert r["verdict"] == UNEXPLAINED, r["floor_check"]
+    assert "input_gain" in r["floor_check"]["below_floor"]
+    assert r["floor_check"]["left_sigma"]["input_gain"] < -r["floor_check"]["slack_sigma"]
+    assert r["unexplained"]["because"].startswith("the floor is not noise alone")
+    even = diagnose(_noisy_off_the_floor({"actuator.gain": 1.1}, 1.0, 1.0), _nominal()).result
+    assert even["verdict"] == "input_gain" and not even["floor_check"]["below_floor"]
+    nominal = diagnose(_noisy_off_the_floor({}, 0.3, 1.6), _nominal()).result
+    assert nominal["verdict"] == NONE, nominal["floor_check"]
+    assert nominal["gap"]["significance_sigma"] < -5.0
+
+
+@pytest.mark.slow
+def test_backlash_that_the_floor_takes_for_noise_is_unexplained_not_motor_lag():
+    """The outside family's one confident wrong name (2026-12-21): backlash on the
+    independent truth plant, Gaussian sensors, seed 3, the ``identify`` scenario. The
+    whole held-out gap measured 0.5 sigma, yet motor_lag gained 24 sigma in its own
+    direction and was named. input_gain's and rigid_body's fits left about 5.5 sigma less
+    than the floor: the floor had taken the backlash for noise. That is the finding."""
+    from furuta_bringup.gap_validate import validate_offline
+    r = validate_offline([3], ["gaussian"], family="outside", scenario="identify",
+                         only=["unexplained:backlash"], workers=1)
+    (row,) = r["cases"]
+    assert row["verdict"] == UNEXPLAINED, row
+    assert row["below_floor"], row
+    assert row["unexplained_because"].startswith("the floor is not noise alone"), row

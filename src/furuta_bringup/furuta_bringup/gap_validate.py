@@ -272,7 +272,9 @@ def _row(case: Case, seed: int, d) -> dict:
             "parameters": top["parameters"] if d.augmented else {},
             "truth": dict(case.truth),
             "inertial": _inertial_check(case, d.result, verdict),
-            "gap_sigma": d.result["gap"]["significance_sigma"]}
+            "gap_sigma": d.result["gap"]["significance_sigma"],
+            "unexplained_because": d.result.get("unexplained", {}).get("because"),
+            "below_floor": d.result["floor_check"]["below_floor"]}
 
 
 def summarise(rows: list[dict]) -> dict:

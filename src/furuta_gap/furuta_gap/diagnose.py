@@ -16,6 +16,13 @@ Protocol (the manual one, made mechanical):
 4. Whether: for any verdict but ``none`` the held-out gap (below) must be
    significant (``min_gap_sigma``), or an eligible effect's held-out
    improvement must be (a test of the gap in that effect's direction).
+   The floor must be noise alone: a simulator-scored fit that gains
+   significantly and leaves more than ``floor_slack_sigma`` sd less than
+   the floor shows that it is not
+   (an effect at the finest time scale, such as backlash's impacts, was
+   measured as noise). No share of the gap can then be trusted, so the
+   verdict is ``unexplained``, with the fits that went below the floor
+   (``floor_check``).
 5. Which: the rows are cut into blocks of ``block_s`` (``furuta gap
    --block``); every ``holdout_every``-th block is held out, and both parts
    need ``_MIN_PART`` rows (a recording too short for its blocks is refused
@@ -121,6 +128,9 @@ class Options:
     #: b, c or d it must make to be a cause (:mod:`furuta_gap.broad`).
     broad_min_sigma: float = 10.0
     min_inertial_change: float = 0.03
+    #: A simulator-scored fit that leaves this many sd less than the floor
+    #: shows the floor is not noise alone (step 4 of the module docstring).
+    floor_slack_sigma: float = 3.0
     max_effects: int = 3
     pair_leaders: int = 5
     horizon_s: float = 0.2
@@ -324,6 +334,7 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     # A candidate's held-out improvement is a test of the gap in its own
     # direction, far more sensitive than the excess of all the squares.
     significant = significant or bool(eligible)
+    grown = None
     if significant:
         choice = search.choose_single(eligible, options.tie_sigma, options.broad_tie_sigma)
         if choice is not None and not choice.ambiguous:
@@ -332,17 +343,26 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
         if choice is not None and choice.ambiguous:
             chosen = choice.best
         elif choice is not None:
-            chosen = search.grow(choice.best, [s.fit for s in ranked[:options.pair_leaders]],
-                                 max_effects=options.max_effects, verify=options.verify,
-                                 min_sigma=options.min_sigma,
-                                 min_reduction=options.min_reduction,
-                                 min_total_share=options.min_total_share,
-                                 every_addition=ctx.residual == ANGLES,
-                                 broad_check=broad_check)
+            chosen = grown = search.grow(
+                choice.best, [s.fit for s in ranked[:options.pair_leaders]],
+                max_effects=options.max_effects, verify=options.verify,
+                min_sigma=options.min_sigma, min_reduction=options.min_reduction,
+                min_total_share=options.min_total_share,
+                every_addition=ctx.residual == ANGLES, broad_check=broad_check)
             if len(chosen.fit.candidates) > 1 and predictions.worse(chosen.fit.values):
                 notes.setdefault(chosen.fit.name, []).append(
                     "worsens the open-loop prediction of the angles")
                 chosen = choice.best
+    # The combination grown on the winner is checked too: it can remove what
+    # the floor took for noise even where it is refused for its predictions.
+    floor_check = _floor_check({**verified, **({grown.fit.name: grown} if grown else {})},
+                               z_nom, n_test, sd, options)
+    for name in floor_check["below_floor"]:
+        notes.setdefault(name, []).append(
+            f"leaves {-floor_check['left_sigma'][name]:.1f} sigma less than the floor: the "
+            "floor is not noise alone")
+    if floor_check["below_floor"]:
+        significant, chosen = True, None
     singles = {s.fit.name: s for s in ranked}
 
     partial = None
@@ -354,7 +374,7 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
             f" % of the held-out gap (a verdict needs {100 * options.min_explained:.0f} %)")
     if not significant:
         verdict = NONE
-    elif choice is None or partial is not None:
+    elif choice is None or partial is not None or floor_check["below_floor"]:
         verdict = UNEXPLAINED
     elif choice.ambiguous:
         verdict = AMBIGUOUS + "|".join(s.fit.name for s in choice.tied)
@@ -372,6 +392,7 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
                 "significance_sigma": gap_sigma, "significant": bool(significant),
                 "variance_inflation": inflation,
                 "below_floor": bool(gap < 0.0), "excess_per_sample": gap / n_test},
+        "floor_check": floor_check,
         "regimes": regimes(ex, residual, ctx, mode_names),
         "structure": structure(residual, weight, ctx),
         "velocity_curve": velocity_curve(residual, ctx),
@@ -390,7 +411,8 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
         result["broad_null"] = {**(broad_null or {}),
                                 **({"nominal_gain_sigma": null_gain} if null_gain else {})}
     if verdict == UNEXPLAINED:
-        result["unexplained"] = _where_it_lies(result)
+        result["unexplained"] = {**_where_it_lies(result),
+                                 "because": _why_unexplained(floor_check, partial, notes)}
     result["data"]["velocity"] = prep.sensors
     diagnosis = Diagnosis(result, None, ctx, residual, weight, prep.floor, test=test)
     if starts.size:
@@ -476,6 +498,37 @@ def _ineligible(s: Scored, z_nom: np.ndarray, predictions: _Predictions, options
     if predictions.worse(s.fit.values):
         return "worsens the open-loop prediction of the angles"
     return None
+
+
+def _floor_check(verified: Mapping[str, Scored], z_nom: np.ndarray, n_test: int, sd: float,
+                 options: Options) -> dict:
+    """What each simulator-scored fit leaves above the floor, sd, and which go below it.
+
+    Under the floor's own noise a fit leaves at least the floor less a few
+    sd (the right verdicts of the validation left -0.6 sd at the lowest).
+    A fit that leaves clearly less (``floor_slack_sigma``) by removing
+    something (a significant gain, ``min_sigma``) shows that the floor holds
+    signal. A floor that is merely too high for every model, the nominal
+    too, is not flagged: nothing was removed, and the gap is ``none``.
+    """
+    left = {name: (s.total - 2.0 * n_test) / sd for name, s in verified.items()}
+    below = [name for name, s in verified.items() if left[name] < -options.floor_slack_sigma
+             and significance(z_nom, s.weighted) >= options.min_sigma]
+    return {"left_sigma": left, "slack_sigma": options.floor_slack_sigma,
+            "below_floor": sorted(below, key=left.get)}
+
+
+def _why_unexplained(floor_check: dict, partial: Optional[Scored],
+                     notes: Mapping[str, list]) -> str:
+    """One line: why a significant gap gets no name."""
+    if floor_check["below_floor"]:
+        name = floor_check["below_floor"][0]
+        return (f"the floor is not noise alone: {name} leaves "
+                f"{-floor_check['left_sigma'][name]:.1f} sigma less than it, so the gap's "
+                "size and any share of it are unknown")
+    if partial is not None:
+        return f"the best model, {partial.fit.name}, " + notes[partial.fit.name][-1]
+    return "no effect of the library is eligible (see each effect's reason)"
 
 
 def _where_it_lies(result: dict) -> dict:

@@ -286,6 +286,8 @@ def human(r: dict) -> str:
                      f"{u['channel']} channel, " + ", ".join(
                          f"{k} {v['bin']} ({100 * v['share']:.0f} %)"
                          for k, v in u.items() if isinstance(v, dict)))
+        if "because" in u:
+            lines.append(f"  because {u['because']}")
     lines.append(f"{'effect':<44}{'held-out':>9}{'sigma':>9}  parameters")
     for e in r["effects"][:6]:
         unc = e.get("uncertainty", {})
