@@ -161,12 +161,13 @@ def test_backlash_that_the_floor_takes_for_noise_is_unexplained_not_motor_lag():
     """The outside family's one confident wrong name (2026-12-21): backlash on the
     independent truth plant, Gaussian sensors, seed 3, the ``identify`` scenario. The
     whole held-out gap measured 0.5 sigma, yet motor_lag gained 24 sigma in its own
-    direction and was named. input_gain's and rigid_body's fits left about 5.5 sigma less
-    than the floor: the floor had taken the backlash for noise. That is the finding."""
+    direction and was named. On top of it input_gain+motor_lag gained 54 sigma more, and
+    was refused for worsening the open-loop prediction: motor_lag explains 17 % of what
+    the library sees (gains squared), so it is no name. Where it lies: the arm within
+    0.01 rad of zero, the backlash's dead band."""
     from furuta_bringup.gap_validate import validate_offline
     r = validate_offline([3], ["gaussian"], family="outside", scenario="identify",
                          only=["unexplained:backlash"], workers=1)
     (row,) = r["cases"]
     assert row["verdict"] == UNEXPLAINED, row
-    assert row["below_floor"], row
-    assert row["unexplained_because"].startswith("the floor is not noise alone"), row
+    assert "of what the library sees" in row["unexplained_because"], row

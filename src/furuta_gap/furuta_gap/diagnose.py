@@ -50,7 +50,11 @@ Protocol (the manual one, made mechanical):
    material change of an inertia (:mod:`furuta_gap.broad`).
 7. A significant gap that no effect explains is ``unexplained``, with where
    it lies; so is one that the best model (single or combined) explains
-   less than ``min_explained`` of: a partial match is not a name.
+   less than ``min_explained`` of: a partial match is not a name. Where
+   the combination grown on a single is refused for its predictions, the
+   single is a name only if it holds ``min_explained`` of what the library
+   sees (its gain squared against the combination's gain over it squared:
+   a slow experiment's residual is too coloured for the totals to tell).
 8. How far: the held-out gap before and after (one step, and the angles'
    open-loop prediction over ``horizon_s``).
 
@@ -335,6 +339,7 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     # direction, far more sensitive than the excess of all the squares.
     significant = significant or bool(eligible)
     grown = None
+    partial_why = ""
     if significant:
         choice = search.choose_single(eligible, options.tie_sigma, options.broad_tie_sigma)
         if choice is not None and not choice.ambiguous:
@@ -353,6 +358,12 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
                 notes.setdefault(chosen.fit.name, []).append(
                     "worsens the open-loop prediction of the angles")
                 chosen = choice.best
+                refused_share = _share_of_seen(z_nom, chosen, grown)
+                if refused_share < options.min_explained:
+                    partial_why = (
+                        f"explains {100 * refused_share:.0f} % of what the library sees (a "
+                        f"verdict needs {100 * options.min_explained:.0f} %); the rest only "
+                        f"{grown.fit.name} removes, and it worsens the open-loop prediction")
     # The combination grown on the winner is checked too: it can remove what
     # the floor took for noise even where it is refused for its predictions.
     floor_check = _floor_check({**verified, **({grown.fit.name: grown} if grown else {})},
@@ -366,7 +377,10 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     singles = {s.fit.name: s for s in ranked}
 
     partial = None
-    if chosen is not None and EffectSearch.reduction(
+    if chosen is not None and partial_why:
+        partial, chosen = chosen, None
+        notes.setdefault(partial.fit.name, []).append(partial_why)
+    elif chosen is not None and EffectSearch.reduction(
             chosen, z_nom, ctx.square_variance) < options.min_explained:
         partial, chosen = chosen, None
         notes.setdefault(partial.fit.name, []).append(
@@ -498,6 +512,20 @@ def _ineligible(s: Scored, z_nom: np.ndarray, predictions: _Predictions, options
     if predictions.worse(s.fit.values):
         return "worsens the open-loop prediction of the angles"
     return None
+
+
+def _share_of_seen(z_nom: np.ndarray, single: Scored, grown: Scored) -> float:
+    """The share of what the library sees that ``single`` removes, next to ``grown``.
+
+    A matched-filter statistic squared is the sum of squares its direction
+    removes, in noise units; this share holds where the gap's total is too
+    coloured to measure (a slow experiment's residual): the single's gain
+    squared over that plus the grown combination's gain over the single,
+    squared.
+    """
+    first = max(significance(z_nom, single.weighted), 0.0) ** 2
+    more = max(significance(single.weighted, grown.weighted), 0.0) ** 2
+    return first / (first + more) if first + more > 0 else 1.0
 
 
 def _floor_check(verified: Mapping[str, Scored], z_nom: np.ndarray, n_test: int, sd: float,
