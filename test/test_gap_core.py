@@ -6,11 +6,12 @@ the controller of ``furuta_control`` on the ``furuta_sim`` plant, and the
 recordings are diagnosed against the case's nominal plant. ``-s`` prints the
 confusion table and every reduction.
 
-Every diagnosis the tests look at (the validation sweep: every case on
-seeds 1..``GAP_CORE_SEEDS``; the 5 ms runs; the damaged recordings) is made
-once, up front, in ``GAP_CORE_WORKERS`` processes (default 2): 82
-diagnoses of about 1.7 s of CPU each, about 90 s for the file on two free
-CPUs (several minutes on a loaded machine; ``GAP_CORE_SEEDS=2`` halves it).
+Every test on the validation sweep runs twice: ``quick`` on seeds 1-2 (the
+quick loop, ``-m "not slow"``) and ``full`` on seeds 1..``GAP_CORE_SEEDS``
+(default 5, marked ``slow``). Each diagnosis (a case on a seed; the 5 ms
+runs; the damaged recordings) is made once, in ``GAP_CORE_WORKERS``
+processes (default 2), and kept per revision of the code
+(:mod:`result_cache`), so the full sweep reuses the quick one's.
 """
 from __future__ import annotations
 
@@ -34,12 +35,14 @@ from furuta_gap.search import significance
 from furuta_gap.stats import autocorrelation
 from furuta_sim.plant_params import PLANT_TABLE
 from gap_runs import run
+from result_cache import cached
 
 #: The module's diagnoses run up front (the ``diagnosed`` fixture) and count
-#: against the first test's time: 620 s here with 15 single effects.
+#: against the first test's time.
 pytestmark = pytest.mark.timeout(1800)
 
 SEEDS = tuple(range(1, int(os.environ.get("GAP_CORE_SEEDS", "5")) + 1))
+QUICK_SEEDS = SEEDS[:2]
 WORKERS = int(os.environ.get("GAP_CORE_WORKERS", "2"))
 SINGLES = tuple(EFFECT_VALUES)                      # the single effects and none
 PAIR_NAMES = tuple(f"{a}+{b}" for a, b in PAIRS)
@@ -101,7 +104,11 @@ def damage(rec: Recording, rng: np.random.Generator):
 
 
 def _job(job: tuple) -> dict:
-    """One recording and its diagnosis (runs in a worker process)."""
+    """One recording and its diagnosis (runs in a worker process), kept per revision."""
+    return cached(("test_gap_core", *job), lambda: _diagnose_job(job))
+
+
+def _diagnose_job(job: tuple) -> dict:
     kind, effect, seed = job
     start = time.perf_counter()
     h = 0.005 if kind == "5ms" else 0.01
@@ -117,13 +124,8 @@ def _job(job: tuple) -> dict:
     return out
 
 
-# --------------------------------------------------------------- fixtures
-@pytest.fixture(scope="module")
-def diagnosed() -> dict:
-    """Every diagnosis of the module: {(kind, effect, seed): row}, kind sweep, 5ms or damaged."""
-    jobs = ([("5ms", e, 1) for e in FAST_CASES]
-            + [("sweep", e, s) for e in (*PAIR_NAMES, *SINGLES) for s in SEEDS]
-            + [("damaged", e, 1) for e in DAMAGED_CASES])
+def _diagnose_all(jobs: list) -> dict:
+    """{(kind, effect, seed): row} of ``jobs``, in WORKERS processes."""
     start = time.perf_counter()
     if WORKERS > 1:
         with ProcessPoolExecutor(WORKERS, mp_context=multiprocessing.get_context("fork")) as ex:
@@ -131,14 +133,35 @@ def diagnosed() -> dict:
     else:
         rows = [_job(j) for j in jobs]
     print(f"\n{len(rows)} diagnoses in {time.perf_counter() - start:.0f} s "
-          f"({sum(r['seconds'] for r in rows):.0f} s in {WORKERS} workers)")
+          f"({sum(r['seconds'] for r in rows):.0f} s of diagnosis, some read back from the "
+          f"cache, in {WORKERS} workers)")
     return {(r["kind"], r["effect"], r["seed"]): r for r in rows}
 
 
+# --------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
-def sweep(diagnosed) -> dict:
-    """The validation sweep: {(effect, seed): row} for every case and seed of SEEDS."""
-    return {(e, s): r for (kind, e, s), r in diagnosed.items() if kind == "sweep"}
+def diagnosed() -> dict:
+    """The diagnoses every sweep shares: the 5 ms runs, the damaged ones, the quick sweep."""
+    return _diagnose_all([("5ms", e, 1) for e in FAST_CASES]
+                         + [("sweep", e, s) for e in (*PAIR_NAMES, *SINGLES) for s in QUICK_SEEDS]
+                         + [("damaged", e, 1) for e in DAMAGED_CASES])
+
+
+@pytest.fixture(scope="module", params=[
+    pytest.param(QUICK_SEEDS, id="quick"),
+    pytest.param(SEEDS, id="full", marks=pytest.mark.slow)])
+def seeds(request) -> tuple:
+    """The sweep's seeds: 1-2 in the quick loop, all of SEEDS in the full suite."""
+    return request.param
+
+
+@pytest.fixture(scope="module")
+def sweep(diagnosed, seeds) -> dict:
+    """The validation sweep: {(effect, seed): row} for every case and seed of ``seeds``."""
+    more = [("sweep", e, s) for e in (*PAIR_NAMES, *SINGLES) for s in seeds
+            if ("sweep", e, s) not in diagnosed]
+    rows = {**diagnosed, **(_diagnose_all(more) if more else {})}
+    return {(e, s): r for (kind, e, s), r in rows.items() if kind == "sweep" and s in seeds}
 
 
 @pytest.fixture(scope="module")
@@ -203,7 +226,7 @@ def test_nominal_residual_is_sensor_noise_at_the_predicted_level(nominal_runs):
         "(search.py, refine): it removes 77 % of the stiction excess; the search refines "
         "with the simulator")) if e == "stiction_arm" else e
     for e in SINGLES if e != NONE])
-def test_force_model_predicts_the_simulator_residual(sweep, effect):
+def test_force_model_predicts_the_simulator_residual(diagnosed, effect):
     """``joint_forces(truth) - joint_forces(nominal)`` removes >= 90 % of the residual's excess.
 
     The excess is the weighted sum of squares of the nominal simulator's
@@ -212,7 +235,7 @@ def test_force_model_predicts_the_simulator_residual(sweep, effect):
     4 sqrt(3 / n), see the test above), so what is left after the force
     model's change is the force model's error.
     """
-    row = sweep[(effect, 1)]
+    row = diagnosed[("sweep", effect, 1)]
     nominal = nominal_of(effect)
     ctx = make_context(usable_intervals(row["rec"]), nominal)
     w = 1.0 / noise_sigma(nominal, ctx)
@@ -326,10 +349,10 @@ def test_significance_is_large_for_a_real_effect(shape):
 
 
 # ------------------------------------------------ 4. offline accuracy
-def test_offline_accuracy_per_effect(sweep):
+def test_offline_accuracy_per_effect(sweep, seeds):
     """Each single effect and ``none`` gets the right verdict in >= 90 % of its runs.
 
-    Every case (singles, none, pairs) over SEEDS; the confusion table, the
+    Every case (singles, none, pairs) over ``seeds``; the confusion table, the
     accuracy, the held-out reductions and significances are printed (``-s``).
     A right verdict removes at least 70 % of the held-out gap.
     """
@@ -337,10 +360,10 @@ def test_offline_accuracy_per_effect(sweep):
     for (effect, _), row in sweep.items():
         line = table.setdefault(effect, {})
         line[row["result"]["verdict"]] = line.get(row["result"]["verdict"], 0) + 1
-    print(f"\nconfusion (seeds {SEEDS[0]}..{SEEDS[-1]}): truth -> verdict counts")
+    print(f"\nconfusion (seeds {seeds[0]}..{seeds[-1]}): truth -> verdict counts")
     low, wrong = [], []
     for effect in (*SINGLES, *PAIR_NAMES):
-        rows = [sweep[(effect, s)] for s in SEEDS]
+        rows = [sweep[(effect, s)] for s in seeds]
         right = [r for r in rows if r["result"]["verdict"] == effect]
         reductions = [round(r["result"]["effects"][0]["heldout_reduction"] or 0.0, 3)
                       for r in right]
@@ -355,17 +378,17 @@ def test_offline_accuracy_per_effect(sweep):
             wrong.append((effect, table[effect]))
     singles_right = sum(table[e].get(e, 0) for e in SINGLES)
     pairs_right = sum(table[e].get(e, 0) for e in PAIR_NAMES)
-    print(f"  singles and none: {singles_right}/{len(SINGLES) * len(SEEDS)}, "
-          f"pairs: {pairs_right}/{len(PAIR_NAMES) * len(SEEDS)}")
+    print(f"  singles and none: {singles_right}/{len(SINGLES) * len(seeds)}, "
+          f"pairs: {pairs_right}/{len(PAIR_NAMES) * len(seeds)}")
     assert not wrong, f"accuracy below 90 %: {wrong}"
     assert not low, f"right verdicts removing < 70 % of the held-out gap: {low}"
     for row in sweep.values():
         assert all(name in VOCABULARY for name in row["result"]["verdict"].split("+"))
 
 
-def test_nominal_runs_always_get_none(sweep):
+def test_nominal_runs_always_get_none(sweep, seeds):
     """The nominal plant's own runs: verdict ``none``, no augmented plant, on every seed."""
-    for seed in SEEDS:
+    for seed in seeds:
         row = sweep[(NONE, seed)]
         assert row["result"]["verdict"] == NONE, (seed, row["result"]["effects"][0])
         assert row["augmented"] is None
@@ -386,7 +409,7 @@ TOLERANCE = {
 
 
 @pytest.mark.parametrize("effect", [e for e in (*SINGLES, *PAIR_NAMES) if e != NONE])
-def test_fitted_parameters_are_close_to_the_truth(sweep, effect):
+def test_fitted_parameters_are_close_to_the_truth(sweep, seeds, effect):
     """A right verdict's parameters are within TOLERANCE of the truth plant's.
 
     The uncertainty is not absurd: the truth is within 5 reported standard
@@ -395,7 +418,7 @@ def test_fitted_parameters_are_close_to_the_truth(sweep, effect):
     has no tolerance, only the 5-sigma check).
     """
     failures = []
-    for seed in SEEDS:
+    for seed in seeds:
         row = sweep[(effect, seed)]
         if row["result"]["verdict"] != effect:
             continue
@@ -419,12 +442,12 @@ def test_fitted_parameters_are_close_to_the_truth(sweep, effect):
 
 # ------------------------------------------------ 6. cross-run
 @pytest.mark.parametrize("effect", [e for e in (*SINGLES, *PAIR_NAMES) if e != NONE])
-def test_model_of_one_run_removes_the_gap_of_the_next(sweep, effect):
+def test_model_of_one_run_removes_the_gap_of_the_next(sweep, seeds, effect):
     """The augmented plant found on seed s removes >= 70 % of the gap of seed s + 1's run."""
-    if len(SEEDS) < 2:
+    if len(seeds) < 2:
         pytest.skip("needs two seeds")
     reductions = {}
-    for seed in SEEDS[:-1]:
+    for seed in seeds[:-1]:
         model = sweep[(effect, seed)]["augmented"]
         if model is not None:
             reductions[seed] = gap_reduction(sweep[(effect, seed + 1)]["rec"],
@@ -437,8 +460,8 @@ def test_model_of_one_run_removes_the_gap_of_the_next(sweep, effect):
 
 # ------------------------------------------ 7. missing samples and NaNs
 @pytest.mark.parametrize("effect", DAMAGED_CASES)
-def test_missing_samples_and_nans_are_counted_and_do_not_change_the_verdict(diagnosed,
-                                                                             effect):
+def test_missing_samples_and_nans_are_counted_and_do_not_change_the_verdict(
+        diagnosed, effect):
     """3 % of samples dropped, 1 % NaN states, 1 % NaN commands: counts right, verdict the same.
 
     The reader's facts (repeated samples it removed) are reported as given.
@@ -507,9 +530,9 @@ def _message(call) -> str:
     return message
 
 
-def test_too_short_or_commandless_recordings_raise_one_line_gap_errors(sweep):
+def test_too_short_or_commandless_recordings_raise_one_line_gap_errors(diagnosed):
     """Too few usable intervals (short; every command or state unknown) raise a one-line error."""
-    rec = sweep[(NONE, 1)]["rec"]
+    rec = diagnosed[("sweep", NONE, 1)]["rec"]
     nominal = nominal_of(NONE)
     # MIN_INTERVALS + DELAY_HISTORY samples are one interval short: the first
     # DELAY_HISTORY intervals lack the commands before them.
@@ -559,10 +582,10 @@ def test_five_millisecond_recordings_are_diagnosed(diagnosed, effect):
 
 # ----------------------------------------- 10. multi-step prediction
 @pytest.mark.parametrize("effect", ["coulomb_arm", "input_delay", "spring_arm", "viscous_arm"])
-def test_open_loop_prediction_improves_with_the_effect(sweep, effect):
+def test_open_loop_prediction_improves_with_the_effect(sweep, seeds, effect):
     """The 0.2 s open-loop angle prediction's mean square error falls by > 50 % with the effect."""
     reductions = {}
-    for seed in SEEDS:
+    for seed in seeds:
         result = sweep[(effect, seed)]["result"]
         assert result["verdict"] == effect
         ms = result["multi_step"]

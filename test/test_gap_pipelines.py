@@ -6,22 +6,42 @@ integration, Karnopp stick-slip), not the simulator the diagnosis fits, in
 closed loop with the project's controller, through four sensor pipelines:
 Gaussian noise on every state (the old validation), encoders with the
 device's filtered difference, encoders with a tracking-loop estimator
-(lagged), and encoder angles only. Seed 1 here (the offline command
-``furuta gap validate --offline --seeds 3`` runs the full matrix; its
-figures are in docs/gap.md).
+(lagged), and encoder angles only.
+
+Seed 1 here, in two sizes: ``quick`` (the quick loop) holds none and four
+single effects, ``full`` (``slow``) every case and pair. Each case's four
+pipelines are kept per revision of the code (:mod:`result_cache`), so the
+full matrix reuses the quick one's. The offline command ``furuta gap
+validate --offline --seeds 3`` runs the matrix on three seeds; its figures
+are in docs/gap.md.
 """
 import pytest
 
-from furuta_bringup.gap_validate import validate_offline
-from furuta_gap.candidates import AMBIGUOUS, NONE, UNEXPLAINED
+from furuta_bringup.gap_validate import family_cases, summarise, validate_offline
+from furuta_gap.candidates import NONE
 from furuta_gap.sensor_pipelines import KINDS
+from result_cache import cached
 
 SEEDS = (1,)
+QUICK_CASES = (NONE, "coulomb_arm", "input_limit", "input_delay", "viscous_arm")
 
 
-@pytest.fixture(scope="module")
-def matrix():
-    result = validate_offline(SEEDS, KINDS, pairs=True)
+def _rows(effect: str) -> list:
+    """One case through every pipeline on SEEDS (validation rows), kept per revision."""
+    return cached(("test_gap_pipelines", effect, SEEDS, KINDS),
+                  lambda: validate_offline(SEEDS, KINDS, only=[effect], pairs=True)["cases"])
+
+
+@pytest.fixture(scope="module", params=[
+    pytest.param("quick", id="quick"), pytest.param("full", id="full", marks=pytest.mark.slow)])
+def matrix(request):
+    effects = (QUICK_CASES if request.param == "quick" else
+               tuple(dict.fromkeys(c.effect for c in family_cases("cases", pairs=True))))
+    rows = [row for e in effects for row in _rows(e)]
+    result = summarise(rows)
+    result["size"] = request.param
+    result["by_pipeline"] = {p: summarise([r for r in rows if r["pipeline"] == p])
+                             ["top1_accuracy"] for p in KINDS}
     print()
     for c in result["cases"]:
         print(f"{c['effect']:<38} {c['pipeline']:<17} seed {c['seed']}  {c['verdict']:<40} "
@@ -29,11 +49,6 @@ def matrix():
               f"{c.get('cross_run_reduction', float('nan')):.3f}  residual {c['velocity']}")
     print("accuracy", result["top1_accuracy"], result["by_pipeline"])
     return result
-
-
-def _honest(verdict: str) -> bool:
-    """A verdict that names nothing: none, unexplained or a tie."""
-    return verdict in (NONE, UNEXPLAINED) or verdict.startswith(AMBIGUOUS)
 
 
 @pytest.mark.timeout(1800)
@@ -82,4 +97,6 @@ def test_single_effects_are_mostly_named_right_in_every_pipeline(matrix):
 @pytest.mark.xfail(strict=True, reason="issue 13 asks 95 % right verdicts over every effect "
                    "and pipeline; measured below it (see docs/gap.md)")
 def test_ninety_five_percent_of_all_cases_are_named_right(matrix):
+    if matrix["size"] == "quick":
+        pytest.skip("the figure is over every case: the full matrix only")
     assert matrix["top1_accuracy"] >= 0.95

@@ -17,8 +17,8 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) 
 
     Start-up errors in the parameters end the process with a one-line reason
     on stderr and exit code 2. An error raised once the context has been shut
-    down (a signal racing the executor) counts as the clean stop it is. The node is destroyed and the context shut
-    down on every path.
+    down (a signal racing the executor) counts as the clean stop it is. The
+    node is destroyed and the context shut down on every path.
     """
     rclpy.init(args=args)
     node: Optional[Node] = None
