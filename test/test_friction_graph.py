@@ -1,7 +1,8 @@
 """The seed's friction experiments on the graph: seed-like plant, lockstep, five seeds.
 
-Each scenario runs once per seed (module-scoped), through the same runner
-as ``furuta run``, on a ROS domain of its own.
+Each scenario runs once per seed (module-scoped, on first use), through the
+same runner as ``furuta run``, on a ROS domain of its own. Seed 1 is the
+quick loop's; seeds 2-5 are marked ``slow``.
 """
 import os
 
@@ -17,6 +18,8 @@ from furuta_sim.effects import SEED_NOISE_SIGMA
 
 pytestmark = pytest.mark.graph
 SEEDS = (1, 2, 3, 4, 5)
+#: Seed 1 in the quick loop, the others in the full suite only.
+SEED_PARAMS = [SEEDS[0]] + [pytest.param(s, marks=pytest.mark.slow) for s in SEEDS[1:]]
 FRICTIONLESS = [f"furuta_sim.arm_friction.{name}=0.0"
                 for name in ("coulomb", "viscous", "offset", "stiction")]
 SIGMA_PHI = SEED_NOISE_SIGMA[2]
@@ -34,10 +37,22 @@ def _run(tmp_path_factory, scenario, seed, sets=()):
     return summarise(signals, scenario, values["furuta_sim"])
 
 
+class _Runs(dict):
+    """seed -> a scenario's summary, run on first use (only the seeds a selection needs)."""
+
+    def __init__(self, make):
+        super().__init__()
+        self._make = make
+
+    def __missing__(self, seed):
+        self[seed] = self._make(seed)
+        return self[seed]
+
+
 @pytest.fixture(scope="module")
 def seed_runs(tmp_path_factory):
     scenario = load_scenario("seed")
-    return {seed: _run(tmp_path_factory, scenario, seed) for seed in SEEDS}
+    return _Runs(lambda seed: _run(tmp_path_factory, scenario, seed))
 
 
 @pytest.fixture(scope="module")
@@ -46,19 +61,19 @@ def frictionless_runs(tmp_path_factory):
                                "params": ["seed_like_plant.yaml"],
                                "phases": [{"name": "balance_no_comp", "start_s": 20.0,
                                            "end_s": 36.0}]})
-    return {seed: _run(tmp_path_factory, scenario, seed, FRICTIONLESS) for seed in SEEDS}
+    return _Runs(lambda seed: _run(tmp_path_factory, scenario, seed, FRICTIONLESS))
 
 
 @pytest.fixture(scope="module")
 def rls_runs(tmp_path_factory):
     scenario = load_scenario("rls_convergence")
-    return {seed: _run(tmp_path_factory, scenario, seed) for seed in SEEDS}
+    return _Runs(lambda seed: _run(tmp_path_factory, scenario, seed))
 
 
 @pytest.fixture(scope="module")
 def sweep_runs(tmp_path_factory):
     scenario = load_scenario("friction_sweep")
-    return {seed: _run(tmp_path_factory, scenario, seed) for seed in SEEDS}
+    return _Runs(lambda seed: _run(tmp_path_factory, scenario, seed))
 
 
 def _phase(result, name):
@@ -72,7 +87,7 @@ def _true_rms(phase):
     return phase["phi_rms_true"]
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEED_PARAMS)
 def test_limit_cycle_is_a_friction_effect(seed_runs, frictionless_runs, seed):
     with_friction = _phase(seed_runs[seed], "balance_no_comp")
     without = _phase(frictionless_runs[seed], "balance_no_comp")
@@ -82,7 +97,7 @@ def test_limit_cycle_is_a_friction_effect(seed_runs, frictionless_runs, seed):
     assert ratio >= 3.0
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEED_PARAMS)
 def test_compensation_cuts_the_limit_cycle(seed_runs, seed):
     result = seed_runs[seed]
     assert result["catch_time_s"] is not None and result["catch_time_s"] < 5.0
@@ -93,14 +108,14 @@ def test_compensation_cuts_the_limit_cycle(seed_runs, seed):
     assert ratio >= 3.0
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEED_PARAMS)
 def test_integral_action_removes_the_mean_arm_error(seed_runs, seed):
     phase = _phase(seed_runs[seed], "balance_comp_integral")
     print(f"\nseed {seed}: mean arm error with integral {phase['phi_mean_error']:.2e} rad")
     assert abs(phase["phi_mean_error"]) < 2.0 * SIGMA_PHI
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEED_PARAMS)
 def test_rls_converges_with_excitation(rls_runs, seed):
     est = rls_runs[seed]["friction_estimate"]
     true = est["true"]["coulomb"]
@@ -112,7 +127,7 @@ def test_rls_converges_with_excitation(rls_runs, seed):
     assert est["coulomb_within_5pct_s"] is not None and est["coulomb_within_5pct_s"] <= 15.0
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEED_PARAMS)
 def test_rls_without_excitation_stays_bounded(rls_runs, seed):
     from furuta_friction.estimator_params import ESTIMATOR_TABLE
     est = rls_runs[seed]["friction_estimate"]
@@ -122,7 +137,7 @@ def test_rls_without_excitation_stays_bounded(rls_runs, seed):
     assert 0.0 <= quiet["coulomb_min"] and quiet["coulomb_max"] <= 2.0 * true
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("seed", SEED_PARAMS)
 def test_friction_sweep_recovers_the_friction_curve(sweep_runs, seed):
     curve = sweep_runs[seed]["friction_curve"]
     assert len(curve) == 14

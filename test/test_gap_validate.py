@@ -1,10 +1,13 @@
 """``furuta gap validate``: the diagnosis on graph-recorded runs whose effect it is not told.
 
-One validation (every effect the library withholds, ``none`` and three pairs;
-seeds 1-3; the ``gap`` scenario on the node graph, recorded as bags) feeds
-every test here. It takes about 8 minutes on this 2-core machine. The
-``rigid_body`` family (the nominal's own inertias) is validated offline:
-``furuta gap validate --offline --family nominal``.
+One validation (the ``gap`` scenario on the node graph, recorded as bags)
+feeds every test here, in two sizes: ``quick`` (the quick loop) runs none,
+coulomb_arm and the pair viscous_arm+input_delay on seeds 1-2, about a
+minute; ``full`` (``slow``) every effect the library withholds, none and
+the three pairs on seeds 1-3, about 8 minutes on this 2-core machine.
+Graph runs are not cached. The ``rigid_body`` family (the nominal's own
+inertias) is validated offline: ``furuta gap validate --offline --family
+nominal``.
 """
 import json
 import subprocess
@@ -15,18 +18,23 @@ import pytest
 from furuta_gap.cases import EFFECT_VALUES, PAIRS
 
 pytestmark = pytest.mark.graph
-SEEDS = 3
+QUICK = {"effects": ("none", "coulomb_arm", "viscous_arm+input_delay"), "seeds": 2}
+FULL = {"effects": tuple(EFFECT_VALUES) + tuple(f"{a}+{b}" for a, b in PAIRS), "seeds": 3}
 
 
-@pytest.fixture(scope="module")
-def validation(tmp_path_factory):
+@pytest.fixture(scope="module", params=[
+    pytest.param(QUICK, id="quick"), pytest.param(FULL, id="full", marks=pytest.mark.slow)])
+def validation(request, tmp_path_factory):
     from conftest import next_domain
     from furuta_common.processes import ros_environment
+    size = request.param
     work = tmp_path_factory.mktemp("gap_validate")
     env = dict(ros_environment(next_domain()))
-    out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "gap", "validate",
-                          "--seeds", str(SEEDS), "--work", str(work), "--json"],
-                         capture_output=True, text=True, timeout=2700, env=env)
+    argv = [sys.executable, "-m", "furuta_cli.cli", "gap", "validate",
+            "--seeds", str(size["seeds"]), "--work", str(work), "--json"]
+    if size is QUICK:
+        argv += ["--effects", ",".join(size["effects"])]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=2700, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
     result = json.loads(out.stdout)
     print()
@@ -35,6 +43,7 @@ def validation(tmp_path_factory):
               f"held-out {c['heldout_reduction']:.3f}  other run "
               f"{c.get('cross_run_reduction', float('nan')):.3f}")
     print("top1_accuracy", result["top1_accuracy"])
+    result["size"] = size
     return result
 
 
@@ -43,16 +52,16 @@ def _singles(result):
 
 
 @pytest.mark.timeout(2700)
-def test_every_effect_of_the_vocabulary_is_validated_with_three_seeds(validation):
-    """The contract's keys, and every withheld effect (and none, and the pairs) at seeds 1-3."""
+def test_every_case_asked_for_is_validated_on_every_seed(validation):
+    """The contract's keys, and every case asked for (full: every withheld effect, none and
+    the pairs) at every seed (full: 1-3)."""
     cases = validation["cases"]
+    size = validation["size"]
     assert set(validation) >= {"cases", "top1_accuracy"}
     for c in cases:
         assert set(c) >= {"effect", "seed", "verdict", "heldout_reduction"}
     seen = {(c["effect"], c["seed"]) for c in cases}
-    expected = {(e, s) for e in EFFECT_VALUES for s in range(1, SEEDS + 1)}
-    expected |= {(f"{a}+{b}", s) for a, b in PAIRS for s in range(1, SEEDS + 1)}
-    assert seen == expected
+    assert seen == {(e, s) for e in size["effects"] for s in range(1, size["seeds"] + 1)}
     assert validation["top1_accuracy"] == pytest.approx(
         sum(c["verdict"] == c["effect"] for c in cases) / len(cases))
 
@@ -63,11 +72,12 @@ def test_single_effects_get_the_right_verdict_in_at_least_90_percent(validation)
     singles = _singles(validation)
     right = sum(c["verdict"] == c["effect"] for c in singles)
     assert right / len(singles) >= 0.9, validation["confusion"]
+    seeds = validation["size"]["seeds"]
     for effect, line in validation["confusion"].items():
         if "+" not in effect:
-            assert line.get(effect, 0) >= SEEDS - 1, (effect, line)
+            assert line.get(effect, 0) >= seeds - 1, (effect, line)
     nominal = [c for c in singles if c["effect"] == "none"]
-    assert [c["verdict"] for c in nominal] == ["none"] * SEEDS
+    assert [c["verdict"] for c in nominal] == ["none"] * seeds
 
 
 @pytest.mark.timeout(2700)

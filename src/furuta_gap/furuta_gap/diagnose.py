@@ -16,7 +16,7 @@ Protocol (the manual one, made mechanical):
 4. Whether: for any verdict but ``none`` the held-out gap (below) must be
    significant (``min_gap_sigma``), or an eligible effect's held-out
    improvement must be (a test of the gap in that effect's direction).
-   The floor must be noise alone: a simulator-scored fit that gains
+   The floor must be noise alone: a simulator-scored single that gains
    significantly and leaves more than ``floor_slack_sigma`` sd less than
    the floor shows that it is not
    (an effect at the finest time scale, such as backlash's impacts, was
@@ -364,10 +364,11 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
                         f"explains {100 * refused_share:.0f} % of what the library sees (a "
                         f"verdict needs {100 * options.min_explained:.0f} %); the rest only "
                         f"{grown.fit.name} removes, and it worsens the open-loop prediction")
-    # The combination grown on the winner is checked too: it can remove what
-    # the floor took for noise even where it is refused for its predictions.
-    floor_check = _floor_check({**verified, **({grown.fit.name: grown} if grown else {})},
-                               z_nom, n_test, sd, options)
+    # Singles only: the floor was measured again on the best single's residual,
+    # and a combination takes away what that single left at the finest time
+    # scale (viscous_arm+input_delay leaves 9.6 sd less than the floor of
+    # input_delay's residual); a floor measured on the combination is lower.
+    floor_check = _floor_check(verified, z_nom, n_test, sd, options)
     for name in floor_check["below_floor"]:
         notes.setdefault(name, []).append(
             f"leaves {-floor_check['left_sigma'][name]:.1f} sigma less than the floor: the "
