@@ -6,9 +6,10 @@ the controller of ``furuta_control`` on the ``furuta_sim`` plant, and the
 recordings are diagnosed against the case's nominal plant. ``-s`` prints the
 confusion table and every reduction.
 
-Every test on the validation sweep runs twice: ``quick`` on seeds 1-2 (the
-quick loop, ``-m "not slow"``) and ``full`` on seeds 1..``GAP_CORE_SEEDS``
-(default 5, marked ``slow``). Each diagnosis (a case on a seed; the 5 ms
+Every test on the validation sweep runs in two sizes: ``quick`` (the quick
+loop, ``-m "not slow"``: none, four single effects and a pair, seeds 1-2)
+and ``full`` (``slow``: every case on seeds 1..``GAP_CORE_SEEDS``, default
+5). Each diagnosis (a case on a seed; the 5 ms
 runs; the damaged recordings) is made once, in ``GAP_CORE_WORKERS``
 processes (default 2), and kept per revision of the code
 (:mod:`result_cache`), so the full sweep reuses the quick one's.
@@ -42,7 +43,6 @@ from result_cache import cached
 pytestmark = pytest.mark.timeout(1800)
 
 SEEDS = tuple(range(1, int(os.environ.get("GAP_CORE_SEEDS", "5")) + 1))
-QUICK_SEEDS = SEEDS[:2]
 WORKERS = int(os.environ.get("GAP_CORE_WORKERS", "2"))
 SINGLES = tuple(EFFECT_VALUES)                      # the single effects and none
 PAIR_NAMES = tuple(f"{a}+{b}" for a, b in PAIRS)
@@ -53,6 +53,9 @@ MIN_SIGMA = Options().min_sigma
 FAST_CASES = (NONE, "coulomb_arm", "input_delay")
 DAMAGED_CASES = ("coulomb_arm", "input_delay", "viscous_arm+input_delay", NONE)
 DAMAGE_SEED = 3
+#: The quick sweep's cases (every damaged case and open-loop case among them).
+QUICK_EFFECTS = (NONE, "coulomb_arm", "input_delay", "viscous_arm", "spring_arm",
+                 "viscous_arm+input_delay")
 
 
 # ---------------------------------------------------------------- helpers
@@ -139,29 +142,49 @@ def _diagnose_all(jobs: list) -> dict:
 
 
 # --------------------------------------------------------------- fixtures
+#: The two sizes of the sweep: (effects, seeds). ``quick`` holds the cases
+#: the damaged, open-loop and error tests need, on two seeds.
+SIZES = {"quick": (QUICK_EFFECTS, SEEDS[:2]), "full": ((*PAIR_NAMES, *SINGLES), SEEDS)}
+_rows: dict = {}
+
+
+def sweep_of(size: str) -> dict:
+    """The validation sweep of one size: {(effect, seed): row}, diagnosed once per session."""
+    effects, seeds = SIZES[size]
+    jobs = [("sweep", e, s) for e in effects for s in seeds]
+    missing = [j for j in jobs if j not in _rows]
+    if missing:
+        _rows.update(_diagnose_all(missing))
+    return {(e, s): _rows[("sweep", e, s)] for _, e, s in jobs}
+
+
+def sized(effects) -> list:
+    """``(size, effect)`` parameters: the quick sweep's effects among ``effects``, then every
+    one of them in the full (slow) sweep."""
+    quick = [pytest.param("quick", e, id=f"quick-{e}") for e in effects if e in QUICK_EFFECTS]
+    return quick + [pytest.param("full", e, id=f"full-{e}", marks=pytest.mark.slow)
+                    for e in effects]
+
+
 @pytest.fixture(scope="module")
 def diagnosed() -> dict:
-    """The diagnoses every sweep shares: the 5 ms runs, the damaged ones, the quick sweep."""
-    return _diagnose_all([("5ms", e, 1) for e in FAST_CASES]
-                         + [("sweep", e, s) for e in (*PAIR_NAMES, *SINGLES) for s in QUICK_SEEDS]
-                         + [("damaged", e, 1) for e in DAMAGED_CASES])
+    """The 5 ms runs, the damaged recordings and their intact runs (the quick sweep's)."""
+    sweep_of("quick")
+    _rows.update(_diagnose_all([("5ms", e, 1) for e in FAST_CASES]
+                               + [("damaged", e, 1) for e in DAMAGED_CASES]))
+    return _rows
 
 
 @pytest.fixture(scope="module", params=[
-    pytest.param(QUICK_SEEDS, id="quick"),
-    pytest.param(SEEDS, id="full", marks=pytest.mark.slow)])
-def seeds(request) -> tuple:
-    """The sweep's seeds: 1-2 in the quick loop, all of SEEDS in the full suite."""
+    pytest.param("quick", id="quick"), pytest.param("full", id="full", marks=pytest.mark.slow)])
+def size(request) -> str:
     return request.param
 
 
 @pytest.fixture(scope="module")
-def sweep(diagnosed, seeds) -> dict:
-    """The validation sweep: {(effect, seed): row} for every case and seed of ``seeds``."""
-    more = [("sweep", e, s) for e in (*PAIR_NAMES, *SINGLES) for s in seeds
-            if ("sweep", e, s) not in diagnosed]
-    rows = {**diagnosed, **(_diagnose_all(more) if more else {})}
-    return {(e, s): r for (kind, e, s), r in rows.items() if kind == "sweep" and s in seeds}
+def sweep(size) -> dict:
+    """The validation sweep of ``size``: {(effect, seed): row}."""
+    return sweep_of(size)
 
 
 @pytest.fixture(scope="module")
@@ -226,7 +249,7 @@ def test_nominal_residual_is_sensor_noise_at_the_predicted_level(nominal_runs):
         "(search.py, refine): it removes 77 % of the stiction excess; the search refines "
         "with the simulator")) if e == "stiction_arm" else e
     for e in SINGLES if e != NONE])
-def test_force_model_predicts_the_simulator_residual(diagnosed, effect):
+def test_force_model_predicts_the_simulator_residual(effect):
     """``joint_forces(truth) - joint_forces(nominal)`` removes >= 90 % of the residual's excess.
 
     The excess is the weighted sum of squares of the nominal simulator's
@@ -235,7 +258,8 @@ def test_force_model_predicts_the_simulator_residual(diagnosed, effect):
     4 sqrt(3 / n), see the test above), so what is left after the force
     model's change is the force model's error.
     """
-    row = diagnosed[("sweep", effect, 1)]
+    rec, truth, _ = run(dict(CASES[effect].truth), seed=1)
+    row = {"rec": rec, "truth": truth}
     nominal = nominal_of(effect)
     ctx = make_context(usable_intervals(row["rec"]), nominal)
     w = 1.0 / noise_sigma(nominal, ctx)
@@ -349,20 +373,21 @@ def test_significance_is_large_for_a_real_effect(shape):
 
 
 # ------------------------------------------------ 4. offline accuracy
-def test_offline_accuracy_per_effect(sweep, seeds):
+def test_offline_accuracy_per_effect(sweep, size):
     """Each single effect and ``none`` gets the right verdict in >= 90 % of its runs.
 
-    Every case (singles, none, pairs) over ``seeds``; the confusion table, the
+    Every case of the size (full: singles, none, pairs) over its seeds; the confusion table, the
     accuracy, the held-out reductions and significances are printed (``-s``).
     A right verdict removes at least 70 % of the held-out gap.
     """
+    effects, seeds = SIZES[size]
     table: dict = {}
     for (effect, _), row in sweep.items():
         line = table.setdefault(effect, {})
         line[row["result"]["verdict"]] = line.get(row["result"]["verdict"], 0) + 1
     print(f"\nconfusion (seeds {seeds[0]}..{seeds[-1]}): truth -> verdict counts")
     low, wrong = [], []
-    for effect in (*SINGLES, *PAIR_NAMES):
+    for effect in effects:
         rows = [sweep[(effect, s)] for s in seeds]
         right = [r for r in rows if r["result"]["verdict"] == effect]
         reductions = [round(r["result"]["effects"][0]["heldout_reduction"] or 0.0, 3)
@@ -376,19 +401,21 @@ def test_offline_accuracy_per_effect(sweep, seeds):
                 if effect != NONE and red < 0.7]
         if effect in SINGLES and accuracy < 0.9:
             wrong.append((effect, table[effect]))
-    singles_right = sum(table[e].get(e, 0) for e in SINGLES)
-    pairs_right = sum(table[e].get(e, 0) for e in PAIR_NAMES)
-    print(f"  singles and none: {singles_right}/{len(SINGLES) * len(seeds)}, "
-          f"pairs: {pairs_right}/{len(PAIR_NAMES) * len(seeds)}")
+    singles = [e for e in effects if e in SINGLES]
+    pairs = [e for e in effects if e in PAIR_NAMES]
+    singles_right = sum(table[e].get(e, 0) for e in singles)
+    pairs_right = sum(table[e].get(e, 0) for e in pairs)
+    print(f"  singles and none: {singles_right}/{len(singles) * len(seeds)}, "
+          f"pairs: {pairs_right}/{len(pairs) * len(seeds)}")
     assert not wrong, f"accuracy below 90 %: {wrong}"
     assert not low, f"right verdicts removing < 70 % of the held-out gap: {low}"
     for row in sweep.values():
         assert all(name in VOCABULARY for name in row["result"]["verdict"].split("+"))
 
 
-def test_nominal_runs_always_get_none(sweep, seeds):
+def test_nominal_runs_always_get_none(sweep, size):
     """The nominal plant's own runs: verdict ``none``, no augmented plant, on every seed."""
-    for seed in seeds:
+    for seed in SIZES[size][1]:
         row = sweep[(NONE, seed)]
         assert row["result"]["verdict"] == NONE, (seed, row["result"]["effects"][0])
         assert row["augmented"] is None
@@ -408,8 +435,8 @@ TOLERANCE = {
 }
 
 
-@pytest.mark.parametrize("effect", [e for e in (*SINGLES, *PAIR_NAMES) if e != NONE])
-def test_fitted_parameters_are_close_to_the_truth(sweep, seeds, effect):
+@pytest.mark.parametrize("size, effect", sized([e for e in (*SINGLES, *PAIR_NAMES) if e != NONE]))
+def test_fitted_parameters_are_close_to_the_truth(size, effect):
     """A right verdict's parameters are within TOLERANCE of the truth plant's.
 
     The uncertainty is not absurd: the truth is within 5 reported standard
@@ -417,6 +444,7 @@ def test_fitted_parameters_are_close_to_the_truth(sweep, seeds, effect):
     the spring's neutral is not identifiable at zero stiffness offset and
     has no tolerance, only the 5-sigma check).
     """
+    sweep, seeds = sweep_of(size), SIZES[size][1]
     failures = []
     for seed in seeds:
         row = sweep[(effect, seed)]
@@ -441,9 +469,10 @@ def test_fitted_parameters_are_close_to_the_truth(sweep, seeds, effect):
 
 
 # ------------------------------------------------ 6. cross-run
-@pytest.mark.parametrize("effect", [e for e in (*SINGLES, *PAIR_NAMES) if e != NONE])
-def test_model_of_one_run_removes_the_gap_of_the_next(sweep, seeds, effect):
+@pytest.mark.parametrize("size, effect", sized([e for e in (*SINGLES, *PAIR_NAMES) if e != NONE]))
+def test_model_of_one_run_removes_the_gap_of_the_next(size, effect):
     """The augmented plant found on seed s removes >= 70 % of the gap of seed s + 1's run."""
+    sweep, seeds = sweep_of(size), SIZES[size][1]
     if len(seeds) < 2:
         pytest.skip("needs two seeds")
     reductions = {}
@@ -581,9 +610,11 @@ def test_five_millisecond_recordings_are_diagnosed(diagnosed, effect):
 
 
 # ----------------------------------------- 10. multi-step prediction
-@pytest.mark.parametrize("effect", ["coulomb_arm", "input_delay", "spring_arm", "viscous_arm"])
-def test_open_loop_prediction_improves_with_the_effect(sweep, seeds, effect):
+@pytest.mark.parametrize("size, effect", sized(["coulomb_arm", "input_delay", "spring_arm",
+                                                "viscous_arm"]))
+def test_open_loop_prediction_improves_with_the_effect(size, effect):
     """The 0.2 s open-loop angle prediction's mean square error falls by > 50 % with the effect."""
+    sweep, seeds = sweep_of(size), SIZES[size][1]
     reductions = {}
     for seed in seeds:
         result = sweep[(effect, seed)]["result"]

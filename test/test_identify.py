@@ -401,8 +401,9 @@ NOMINAL = {"arm_friction.viscous": 0.01}
 TRUTH = {**NOMINAL, "arm_friction.coulomb": 0.03}
 
 
-@pytest.mark.slow
-def test_an_ambiguous_constant_command_verdict_is_one_right_verdict_on_identify():
+def _constant_command_verdict() -> tuple:
+    """(nominal, truth, pipeline) and the constant-command run's verdict, checked ambiguous
+    with the identify scenario as its experiment."""
     nominal = truth_values(overrides=NOMINAL)
     truth = truth_values(overrides=TRUTH)
     pipeline = PipelineConfig("gaussian")
@@ -413,6 +414,17 @@ def test_an_ambiguous_constant_command_verdict_is_one_right_verdict_on_identify(
     first = diagnose(step, nominal).result
     assert first["verdict"].startswith(AMBIGUOUS), first["verdict"]
     assert "furuta run --scenario identify" in first["tie"]["experiment"]
+    return nominal, truth, pipeline
+
+
+def test_a_constant_command_is_ambiguous_and_names_the_identify_scenario():
+    """The quick half of the acceptance test below."""
+    _constant_command_verdict()
+
+
+@pytest.mark.slow
+def test_an_ambiguous_constant_command_verdict_is_one_right_verdict_on_identify():
+    nominal, truth, pipeline = _constant_command_verdict()
     rec = record_offline(truth, pipeline=pipeline, seed=1, scenario="identify")
     second = diagnose(rec, nominal).result
     assert second["verdict"] == "coulomb_arm", (
