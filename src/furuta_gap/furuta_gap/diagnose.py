@@ -18,11 +18,10 @@ Protocol (the manual one, made mechanical):
    improvement must be (a test of the gap in that effect's direction).
    The floor must be noise alone: a simulator-scored single that gains
    significantly and leaves more than ``floor_slack_sigma`` sd less than
-   the floor shows that it is not
-   (an effect at the finest time scale, such as backlash's impacts, was
-   measured as noise). No share of the gap can then be trusted, so the
-   verdict is ``unexplained``, with the fits that went below the floor
-   (``floor_check``).
+   the floor shows that it is not (what an effect does at the finest time
+   scale was measured as noise). No share of the gap can then be trusted,
+   so the verdict is ``unexplained``, with the singles that went below the
+   floor (``floor_check``).
 5. Which: the rows are cut into blocks of ``block_s`` (``furuta gap
    --block``); every ``holdout_every``-th block is held out, and both parts
    need ``_MIN_PART`` rows (a recording too short for its blocks is refused
@@ -132,7 +131,7 @@ class Options:
     #: b, c or d it must make to be a cause (:mod:`furuta_gap.broad`).
     broad_min_sigma: float = 10.0
     min_inertial_change: float = 0.03
-    #: A simulator-scored fit that leaves this many sd less than the floor
+    #: A simulator-scored single that leaves this many sd less than the floor
     #: shows the floor is not noise alone (step 4 of the module docstring).
     floor_slack_sigma: float = 3.0
     max_effects: int = 3
