@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
@@ -53,14 +54,24 @@ def _record(case: Case, seed: int, work: Path) -> Path:
     return bag
 
 
+def _diagnose_bag(job: tuple) -> tuple:
+    """(row, augmented plant or None, recording) of one graph-recorded bag (a worker)."""
+    case, seed, bag = job
+    rec, _ = recording_from_bag(bag)
+    d = diagnose(rec, plant_values(overrides=dict(case.nominal)))
+    return _row(case, seed, d), d.augmented, rec
+
+
 def validate(seeds: int, work: Path, *, pairs: bool = True,
-             only: Optional[Sequence[str]] = None,
+             only: Optional[Sequence[str]] = None, workers: Optional[int] = None,
              progress: Callable[[str], None] = lambda _: None) -> dict:
     """Run every case for seeds 1..``seeds``; the contract's ``cases`` and ``top1_accuracy``.
 
     ``only`` names the cases to run (all if empty); a name that is not a case
     (with ``pairs=False``: not a single-effect case) raises :class:`GapError`
-    before anything runs.
+    before anything runs. The graph records one bag at a time; each bag is
+    diagnosed in one of ``workers`` processes (default: up to 2, one per
+    CPU) while the next is recorded.
     """
     available = cases(pairs=pairs)
     unknown = [e for e in dict.fromkeys(only or ()) if e not in {c.effect for c in available}]
@@ -68,26 +79,28 @@ def validate(seeds: int, work: Path, *, pairs: bool = True,
         raise GapError(f"no validation case {', '.join(unknown)} (known: "
                        f"{', '.join(sorted(c.effect for c in available))})")
     chosen = [c for c in available if not only or c.effect in only]
+    workers = workers or min(2, os.cpu_count() or 1)
+    # Spawned, not forked: the graph runs leave ROS threads in this process.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+        pending = []
+        for case in chosen:
+            for seed in range(1, seeds + 1):
+                progress(f"gap validate: {case.effect}, seed {seed}: recording")
+                pending.append(pool.submit(_diagnose_bag, (case, seed, _record(case, seed, work))))
+        done = [f.result() for f in pending]
     rows = []
-    for case in chosen:
-        nominal = plant_values(overrides=dict(case.nominal))
-        found = {}
-        for seed in range(1, seeds + 1):
-            progress(f"gap validate: {case.effect}, seed {seed}: recording")
-            rec, _ = recording_from_bag(_record(case, seed, work))
-            d = diagnose(rec, nominal)
-            verdict = d.result["verdict"]
-            rows.append(_row(case, seed, d))
-            found[seed] = (d.augmented, rec)
-            progress(f"gap validate: {case.effect}, seed {seed}: {verdict}"
-                     + (f" ({100 * rows[-1]['heldout_reduction']:.0f} % of the held-out gap)"
-                        if d.augmented else ""))
-        for row in rows[-seeds:]:
-            model, _ = found[row["seed"]]
+    for i, case in enumerate(chosen):
+        runs = done[i * seeds:(i + 1) * seeds]
+        for row, model, _ in runs:
+            progress(f"gap validate: {case.effect}, seed {row['seed']}: {row['verdict']}"
+                     + (f" ({100 * row['heldout_reduction']:.0f} % of the held-out gap)"
+                        if model is not None else ""))
             other = row["seed"] % seeds + 1
             if model is not None and other != row["seed"]:
                 row["cross_run_seed"] = other
-                row["cross_run_reduction"] = gap_reduction(found[other][1], nominal, model)
+                row["cross_run_reduction"] = gap_reduction(
+                    runs[other - 1][2], plant_values(overrides=dict(case.nominal)), model)
+            rows.append(row)
     return summarise(rows)
 
 
