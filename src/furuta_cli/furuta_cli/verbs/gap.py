@@ -166,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
         plant_file.write_text(_augmented_yaml(diagnosis, result))
         result["augmented_params"] = str(plant_file)
         if not args.no_rerun:
-            from furuta_bringup.gap_rerun import closed_loop   # starts the graph: rclpy only when asked
+            # starts the graph: rclpy is imported only when asked
+            from furuta_bringup.gap_rerun import closed_loop
             result["closed_loop"] = closed_loop(
                 bag, {"nominal": nominal, "augmented": diagnosis.augmented}, out, progress)
     from furuta_analysis.gap_report import write_report
