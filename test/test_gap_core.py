@@ -8,8 +8,9 @@ confusion table and every reduction.
 
 Every test on the validation sweep runs in two sizes: ``quick`` (the quick
 loop, ``-m "not slow"``: none, four single effects and a pair, seeds 1-2)
-and ``full`` (``slow``: every case on seeds 1..``GAP_CORE_SEEDS``, default
-5). Each diagnosis (a case on a seed; the 5 ms
+and ``full`` (``slow`` and ``validation``: every case on seeds
+1..``GAP_CORE_SEEDS``, default 5; left out of the default run and CI, run
+with ``scripts/test -m validation``). Each diagnosis (a case on a seed; the 5 ms
 runs; the damaged recordings) is made once, in ``GAP_CORE_WORKERS``
 processes (default 2), and kept per revision of the code
 (:mod:`result_cache`), so the full sweep reuses the quick one's.
@@ -43,6 +44,9 @@ from result_cache import cached
 pytestmark = pytest.mark.timeout(1800)
 
 SEEDS = tuple(range(1, int(os.environ.get("GAP_CORE_SEEDS", "5")) + 1))
+#: The full sweep is a validation matrix (112 diagnoses, 12 min here): offline,
+#: ``scripts/test -m validation``.
+FULL_MARKS = [pytest.mark.slow, pytest.mark.validation]
 WORKERS = int(os.environ.get("GAP_CORE_WORKERS", "2"))
 SINGLES = tuple(EFFECT_VALUES)                      # the single effects and none
 PAIR_NAMES = tuple(f"{a}+{b}" for a, b in PAIRS)
@@ -162,7 +166,7 @@ def sized(effects) -> list:
     """``(size, effect)`` parameters: the quick sweep's effects among ``effects``, then every
     one of them in the full (slow) sweep."""
     quick = [pytest.param("quick", e, id=f"quick-{e}") for e in effects if e in QUICK_EFFECTS]
-    return quick + [pytest.param("full", e, id=f"full-{e}", marks=pytest.mark.slow)
+    return quick + [pytest.param("full", e, id=f"full-{e}", marks=FULL_MARKS)
                     for e in effects]
 
 
@@ -176,7 +180,7 @@ def diagnosed() -> dict:
 
 
 @pytest.fixture(scope="module", params=[
-    pytest.param("quick", id="quick"), pytest.param("full", id="full", marks=pytest.mark.slow)])
+    pytest.param("quick", id="quick"), pytest.param("full", id="full", marks=FULL_MARKS)])
 def size(request) -> str:
     return request.param
 

@@ -3,8 +3,10 @@
 One validation (the ``gap`` scenario on the node graph, recorded as bags)
 feeds every test here, in two sizes: ``quick`` (the quick loop) runs none,
 coulomb_arm and the pair viscous_arm+input_delay on seeds 1-2, about a
-minute; ``full`` (``slow``) every effect the library withholds, none and
-the three pairs on seeds 1-3, about 8 minutes on this 2-core machine.
+minute; ``full`` (``slow`` and ``validation``: left out of the default run
+and CI, ``scripts/test -m validation``) every effect the library withholds,
+none and the three pairs on seeds 1-3, about 14 minutes on this 2-core
+machine.
 Graph runs are not cached. The ``rigid_body`` family (the nominal's own
 inertias) is validated offline: ``furuta gap validate --offline --family
 nominal``.
@@ -23,7 +25,8 @@ FULL = {"effects": tuple(EFFECT_VALUES) + tuple(f"{a}+{b}" for a, b in PAIRS), "
 
 
 @pytest.fixture(scope="module", params=[
-    pytest.param(QUICK, id="quick"), pytest.param(FULL, id="full", marks=pytest.mark.slow)])
+    pytest.param(QUICK, id="quick"),
+    pytest.param(FULL, id="full", marks=[pytest.mark.slow, pytest.mark.validation])])
 def validation(request, tmp_path_factory):
     from conftest import next_domain
     from furuta_common.processes import ros_environment
