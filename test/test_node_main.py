@@ -1,4 +1,7 @@
 """run_node: the one main() of every node, on its clean and faulty paths (in process)."""
+import os
+import signal
+
 import pytest
 import rclpy
 from rclpy.node import Node
@@ -33,3 +36,16 @@ def test_an_error_with_the_context_still_valid_is_raised():
     with pytest.raises(RuntimeError, match="real fault"):
         run_node(_node_whose_timer(fail), args=[])
     assert not rclpy.ok(), "the context is shut down on the error path too"
+
+
+def test_the_process_gets_its_signal_handlers_back():
+    """rclpy installs SIGINT/SIGTERM handlers at init; after run_node a process that goes
+    on (this test process) must see SIGINT as KeyboardInterrupt again (found in CI: the
+    runner's shield test after these tests did not)."""
+    def fail():
+        raise RuntimeError("a fault, on the path that does not call rclpy.shutdown")
+
+    with pytest.raises(RuntimeError):
+        run_node(_node_whose_timer(fail), args=[])
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)

@@ -8,6 +8,7 @@ import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import uninstall_signal_handlers
 
 from .params import ParamError
 
@@ -18,7 +19,8 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) 
     Start-up errors in the parameters end the process with a one-line reason
     on stderr and exit code 2. An error raised once the context has been shut
     down (a signal racing the executor) counts as the clean stop it is. The
-    node is destroyed and the context shut down on every path.
+    node is destroyed, the context shut down and rclpy's signal handlers
+    uninstalled on every path.
     """
     rclpy.init(args=args)
     node: Optional[Node] = None
@@ -43,4 +45,7 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) 
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        # try_shutdown leaves rclpy's SIGINT/SIGTERM handlers installed; a
+        # process that goes on (a test, an in-process run) gets its own back.
+        uninstall_signal_handlers()
     return code
