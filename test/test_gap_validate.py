@@ -5,7 +5,7 @@ feeds every test here, in two sizes: ``quick`` (the quick loop) runs none,
 coulomb_arm and the pair viscous_arm+input_delay on seeds 1-2, about a
 minute; ``full`` (``slow`` and ``validation``: left out of the default run
 and CI, ``scripts/test -m validation``) every effect the library withholds,
-none and the three pairs on seeds 1-3, about 14 minutes on this 2-core
+none and the three pairs on seeds 1-3, about 16 minutes on this 2-core
 machine.
 Graph runs are not cached. The ``rigid_body`` family (the nominal's own
 inertias) is validated offline: ``furuta gap validate --offline --family
