@@ -44,7 +44,7 @@ from result_cache import cached
 pytestmark = pytest.mark.timeout(1800)
 
 SEEDS = tuple(range(1, int(os.environ.get("GAP_CORE_SEEDS", "5")) + 1))
-#: The full sweep is a validation matrix (112 diagnoses, 12 min here): offline,
+#: The full sweep is a validation matrix (112 diagnoses, 6 min here): offline,
 #: ``scripts/test -m validation``.
 FULL_MARKS = [pytest.mark.slow, pytest.mark.validation]
 WORKERS = int(os.environ.get("GAP_CORE_WORKERS", "2"))
