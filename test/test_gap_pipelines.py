@@ -17,7 +17,7 @@ are in docs/gap.md.
 """
 import pytest
 
-from furuta_bringup.gap_validate import family_cases, summarise, validate_offline
+from furuta_bringup.gap_validate import family_cases, summarise_by_pipeline, validate_offline
 from furuta_gap.candidates import NONE
 from furuta_gap.sensor_pipelines import KINDS
 from result_cache import cached
@@ -38,10 +38,8 @@ def matrix(request):
     effects = (QUICK_CASES if request.param == "quick" else
                tuple(dict.fromkeys(c.effect for c in family_cases("cases", pairs=True))))
     rows = [row for e in effects for row in _rows(e)]
-    result = summarise(rows)
+    result = summarise_by_pipeline(rows, KINDS)
     result["size"] = request.param
-    result["by_pipeline"] = {p: summarise([r for r in rows if r["pipeline"] == p])
-                             ["top1_accuracy"] for p in KINDS}
     print()
     for c in result["cases"]:
         print(f"{c['effect']:<38} {c['pipeline']:<17} seed {c['seed']}  {c['verdict']:<40} "

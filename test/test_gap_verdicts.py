@@ -23,10 +23,10 @@ from furuta_control.offline import run_closed_loop
 from furuta_gap.candidates import AMBIGUOUS, NONE, UNEXPLAINED
 from furuta_gap.data import DELAY_HISTORY, Recording
 from furuta_gap.diagnose import diagnose, held_out
+from furuta_gap.sensor_pipelines import NOISE_KEYS
 from furuta_sim.plant_params import PLANT_TABLE, plant_from_values
 
 H = 0.01
-NOISE_KEYS = ("noise.theta", "noise.theta_dot", "noise.phi", "noise.phi_dot")
 
 
 def _reference(t: float) -> float:

@@ -91,6 +91,7 @@ def validate(seeds: int, work: Path, *, pairs: bool = True,
     rows = []
     for i, case in enumerate(chosen):
         runs = done[i * seeds:(i + 1) * seeds]
+        nominal = plant_values(overrides=dict(case.nominal))
         for row, model, _ in runs:
             progress(f"gap validate: {case.effect}, seed {row['seed']}: {row['verdict']}"
                      + (f" ({100 * row['heldout_reduction']:.0f} % of the held-out gap)"
@@ -98,8 +99,7 @@ def validate(seeds: int, work: Path, *, pairs: bool = True,
             other = row["seed"] % seeds + 1
             if model is not None and other != row["seed"]:
                 row["cross_run_seed"] = other
-                row["cross_run_reduction"] = gap_reduction(
-                    runs[other - 1][2], plant_values(overrides=dict(case.nominal)), model)
+                row["cross_run_reduction"] = gap_reduction(runs[other - 1][2], nominal, model)
             rows.append(row)
     return summarise(rows)
 
@@ -151,13 +151,13 @@ def _record_truth(case: Case, pipeline, seed: int, scenario: str):
 
 def _offline_job(job: tuple) -> dict:
     """One offline recording of the truth plant and its diagnosis (a worker process)."""
-    from furuta_gap.sensor_pipelines import pipeline_configs
+    from furuta_gap.sensor_pipelines import NOISE_KEYS, pipeline_configs
     from .gap_offline import null_recorder
     case, pipeline, seed, nominal_scale, scenario = job
     config = pipeline_configs(seed)[pipeline]
     rec = _record_truth(case, config, seed, scenario)
     nominal = plant_values(overrides=dict(case.nominal))
-    for key in ("noise.theta", "noise.theta_dot", "noise.phi", "noise.phi_dot"):
+    for key in NOISE_KEYS:
         nominal[key] = nominal[key] * nominal_scale
     d = diagnose(rec, nominal, null=null_recorder(scenario=scenario, h=OFFLINE_PERIOD_S))
     row = _row(case, seed, d)
@@ -213,9 +213,15 @@ def validate_offline(seeds: Sequence[int], pipelines: Sequence[str], *,
             progress(f"gap validate: {row['case']}, {row['pipeline']}, seed {row['seed']}: "
                      f"{row['verdict']}")
             rows.append(row)
-    out = summarise(rows)
+    out = summarise_by_pipeline(rows, pipelines)
     out["family"] = family
     out["scenario"] = scenario
+    return out
+
+
+def summarise_by_pipeline(rows: list[dict], pipelines: Sequence[str]) -> dict:
+    """:func:`summarise` of offline rows, with ``by_pipeline`` (pipeline -> top-1 accuracy)."""
+    out = summarise(rows)
     out["by_pipeline"] = {p: summarise([r for r in rows if r["pipeline"] == p])["top1_accuracy"]
                           for p in pipelines}
     return out

@@ -37,6 +37,8 @@ from typing import Mapping, Sequence, Tuple
 import numpy as np
 
 KINDS = ("gaussian", "encoder_filtered", "encoder_lagged", "angles_only")
+#: The plant table's sensor noise sd per state (rad, rad/s), in state order.
+NOISE_KEYS = ("noise.theta", "noise.theta_dot", "noise.phi", "noise.phi_dot")
 _ENCODER_KINDS = KINDS[1:]
 
 #: Encoder resolutions (counts per turn) a rig plausibly has, 1000-10000.
@@ -132,8 +134,7 @@ class GaussianPipeline(Pipeline):
     def __init__(self, config: PipelineConfig, h: float, values: Mapping,
                  rng: np.random.Generator) -> None:
         super().__init__(config, h)
-        self.sigma = np.array([float(values[k]) for k in
-                               ("noise.theta", "noise.theta_dot", "noise.phi", "noise.phi_dot")])
+        self.sigma = np.array([float(values[k]) for k in NOISE_KEYS])
         if not np.all(self.sigma >= 0.0):
             raise ValueError(f"noise standard deviations must be >= 0, got {self.sigma}")
         self.rng = rng
