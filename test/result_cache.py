@@ -4,8 +4,8 @@ A validation sweep (hundreds of closed-loop runs and diagnoses) gives the
 same result for the same code: the quick loop (``-m "not slow"``) computes
 a few of its cases, the full suite all of them, and a second run of either
 on an unchanged tree reads them back. The revision is a hash of every
-file the results can depend on (``src/``, ``params/``, the test helpers,
-this file); any change there starts a new cache. Graph runs are never
+file the results can depend on (``src/``, ``params/``, ``test/*.py``);
+any change there starts a new cache. Graph runs are never
 cached: their point is the graph working now.
 
 ``FURUTA_TEST_CACHE=0`` turns it off; ``FURUTA_TEST_CACHE_DIR`` moves it
@@ -23,8 +23,8 @@ from typing import Callable, Hashable, TypeVar
 T = TypeVar("T")
 ROOT = Path(__file__).resolve().parents[1]
 #: The files whose contents make the revision: the code, its parameters and the
-#: helpers that build the tests' runs.
-_SOURCES = ("src/**/*.py", "params/*.yaml", "test/gap_runs.py", "test/result_cache.py")
+#: tests (a test module's own job code decides what is computed, too).
+_SOURCES = ("src/**/*.py", "params/*.yaml", "test/*.py")
 _KEEP_REVISIONS = 3
 
 
