@@ -493,6 +493,12 @@ def _play(client: GraphClient, group: ProcessGroup, collected: _Collector,
     # The simulated plant starts held: in lockstep it is released up to each
     # event in turn, in real time once, at t = 0 (a rig's driver is activated).
     hold = client.publisher(Float64, topics.SIM_HOLD_UNTIL, LATCHED_QOS)
+    if PLANT_NODE in options.nodes:
+        # A publisher made just now is not yet discovered: a release sent before the
+        # plant has matched it arrives only when discovery ends (0.5 s seen under
+        # load), and t = 0 would be stamped that much before the plant moves.
+        client.wait_for(lambda: hold.get_subscription_count() > 0, 30.0,
+                        f"{PLANT_NODE} to subscribe {topics.SIM_HOLD_UNTIL}")
     if options.lockstep:
         for t in marks:
             hold.publish(Float64(data=t))
