@@ -52,3 +52,52 @@ def test_driver_runs_refuse_lockstep_and_devices_need_the_driver(tmp_path):
         assert out.returncode == 1
         lines = out.stderr.strip().splitlines()
         assert len(lines) == 1 and reason in lines[0], out.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(500)
+def test_the_identify_experiment_runs_through_the_driver_inside_its_limits(ros_domain, tmp_path):
+    """The experiment a rig runs when a diagnosis is ambiguous, through the driver and
+    its emulated device: every phase in identify mode (never a fault), the motor
+    within identify.amplitude and never clipped by the driver, the arm within
+    identify.arm_range (+ margin) of its start; the bag diagnoses like any other."""
+    import numpy as np
+    from furuta_common.processes import ros_environment
+    from furuta_common.topics import DRIVER_OUTPUT, DRIVER_OUTPUT_LAYOUT
+    from furuta_analysis.analyze import signals_from_bag
+    from furuta_bag.bagfile import read_bag
+    from furuta_control.controller import FAULT, IDENTIFY
+    from furuta_control.control_params import CONTROL_TABLE
+    from furuta_driver.driver_params import DRIVER_TABLE
+    env = ros_environment(ros_domain)
+    bag = tmp_path / "identify_driver"
+    out = _furuta("run", "--plant", "driver", "--scenario", "identify", "--bag", bag,
+                  "--json", env=env, timeout=420)
+    assert out.returncode == 0, out.stderr[-3000:]
+    run = json.loads(out.stdout)
+    assert run["plant"] == "driver"
+    assert [p["name"] for p in run["phases"]] == ["settle", "arm_steps", "arm_ramps", "chirp",
+                                                  "command_steps", "calm", "excite", "decay"]
+    control = CONTROL_TABLE.resolve({})
+    driver = DRIVER_TABLE.resolve({})
+    contents = read_bag(bag)
+    signals, _ = signals_from_bag(contents)
+    running = signals.t > 0.05
+    mode = signals.mode[running]
+    answered = mode >= 0        # -1: a state with no controller status recorded for it
+    print(f"\n{answered.mean():.4f} of {mode.size} states answered; modes {set(mode.tolist())}")
+    assert FAULT not in mode and set(mode[answered].tolist()) == {IDENTIFY}
+    # Real time on a shared machine: a state the controller skipped has no status
+    # (1.7 % with two validation workers beside it); the latency is bench's figure.
+    assert answered.mean() > 0.95
+    reach = control["identify.arm_range"] + control["identify.arm_margin"]
+    assert np.abs(signals.phi[running] - signals.phi[running][0]).max() < reach
+    # The program swings the whole range: the arm is not still.
+    assert np.ptp(signals.phi[running]) > control["identify.arm_range"]
+    outputs = np.array([m.data for _, m in contents.messages[DRIVER_OUTPUT]])
+    u_sent = outputs[:, DRIVER_OUTPUT_LAYOUT.index("u_sent")]
+    limited = outputs[:, DRIVER_OUTPUT_LAYOUT.index("limited")]
+    assert np.abs(u_sent).max() <= control["identify.amplitude"] + 1e-9
+    assert control["identify.amplitude"] < driver["command_limit"] and not limited.any()
+    # It drives the motor: most of the amplitude is used.
+    assert np.abs(u_sent).max() > 0.5 * control["identify.amplitude"]
