@@ -60,7 +60,7 @@ def test_the_identify_experiment_runs_through_the_driver_inside_its_limits(ros_d
     """The experiment a rig runs when a diagnosis is ambiguous, through the driver and
     its emulated device: every phase in identify mode (never a fault), the motor
     within identify.amplitude and never clipped by the driver, the arm within
-    identify.arm_range (+ margin) of its start; the bag diagnoses like any other."""
+    identify.arm_range (+ margin) of its start."""
     import numpy as np
     from furuta_common.processes import ros_environment
     from furuta_common.topics import DRIVER_OUTPUT, DRIVER_OUTPUT_LAYOUT
