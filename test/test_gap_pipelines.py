@@ -32,14 +32,11 @@ def _rows(effect: str) -> list:
                   lambda: validate_offline(SEEDS, KINDS, only=[effect], pairs=True)["cases"])
 
 
-@pytest.fixture(scope="module", params=[
-    pytest.param("quick", id="quick"), pytest.param("full", id="full", marks=pytest.mark.slow)])
-def matrix(request):
-    effects = (QUICK_CASES if request.param == "quick" else
+def _matrix(size: str) -> dict:
+    effects = (QUICK_CASES if size == "quick" else
                tuple(dict.fromkeys(c.effect for c in family_cases("cases", pairs=True))))
     rows = [row for e in effects for row in _rows(e)]
     result = summarise_by_pipeline(rows, KINDS)
-    result["size"] = request.param
     print()
     for c in result["cases"]:
         print(f"{c['effect']:<38} {c['pipeline']:<17} seed {c['seed']}  {c['verdict']:<40} "
@@ -47,6 +44,18 @@ def matrix(request):
               f"{c.get('cross_run_reduction', float('nan')):.3f}  residual {c['velocity']}")
     print("accuracy", result["top1_accuracy"], result["by_pipeline"])
     return result
+
+
+@pytest.fixture(scope="module", params=[
+    pytest.param("quick", id="quick"), pytest.param("full", id="full", marks=pytest.mark.slow)])
+def matrix(request):
+    return _matrix(request.param)
+
+
+@pytest.fixture(scope="module")
+def full_matrix():
+    """Every case and pair: for figures that are over all of them."""
+    return _matrix("full")
 
 
 @pytest.mark.timeout(1800)
@@ -91,10 +100,9 @@ def test_single_effects_are_mostly_named_right_in_every_pipeline(matrix):
                                                   if not c["correct"]])
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(1800)
 @pytest.mark.xfail(strict=True, reason="issue 13 asks 95 % right verdicts over every effect "
                    "and pipeline; measured below it (see docs/gap.md)")
-def test_ninety_five_percent_of_all_cases_are_named_right(matrix):
-    if matrix["size"] == "quick":
-        pytest.skip("the figure is over every case: the full matrix only")
-    assert matrix["top1_accuracy"] >= 0.95
+def test_ninety_five_percent_of_all_cases_are_named_right(full_matrix):
+    assert full_matrix["top1_accuracy"] >= 0.95
