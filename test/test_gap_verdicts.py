@@ -17,29 +17,19 @@ loop on the project's simulated plant at the ``gap`` scenario's 10 ms):
 import numpy as np
 import pytest
 
-from furuta_control.control_params import CONTROL_TABLE, config_from_values
-from furuta_control.controller import Controller
-from furuta_control.offline import run_closed_loop
 from furuta_gap.candidates import AMBIGUOUS, NONE, UNEXPLAINED
 from furuta_gap.data import DELAY_HISTORY, Recording
 from furuta_gap.diagnose import diagnose, held_out
 from furuta_gap.sensor_pipelines import NOISE_KEYS
-from furuta_sim.plant_params import PLANT_TABLE, plant_from_values
+from furuta_sim.plant_params import PLANT_TABLE
+from gap_runs import run
 
 H = 0.01
 
 
-def _reference(t: float) -> float:
-    if t < 6.0 or t >= 18.0:
-        return 0.0
-    return 1.0 if (t // 3) % 2 == 0 else -1.0
-
-
 def _record(truth: dict, seed: int = 1) -> Recording:
-    values = PLANT_TABLE.resolve({**truth, "seed": seed, "sample_period_s": H})
-    controller = Controller(config_from_values(CONTROL_TABLE.resolve({"sample_period_s": H})))
-    r = run_closed_loop(plant_from_values(values), controller, 20.0, reference=_reference)
-    return Recording(r.t, r.measured, r.u, r.mode)
+    """The ``gap`` excitation offline at H on the project's simulator with ``truth``."""
+    return run(truth, seed=seed, h=H)[0]
 
 
 def _nominal(**changes) -> dict:
