@@ -161,3 +161,25 @@ def test_backlash_that_the_floor_takes_for_noise_is_unexplained_not_motor_lag():
     (row,) = r["cases"]
     assert row["verdict"] == UNEXPLAINED, row
     assert "of what the library sees" in row["unexplained_because"], row
+
+
+def test_a_floor_error_names_nothing_only_where_it_can_move_a_share():
+    """check_floor: a significant single 3.8 sd under the floor flags it under a gap of
+    8.8 sigma (the error is 30 % of the corrected gap), not under 5700 sigma (0.07 %);
+    a single that removes nothing significant is never flagged."""
+    from types import SimpleNamespace
+    from furuta_gap.diagnose import Options, check_floor
+    n_test, sd = 100, 20.0
+    z_nom = 3.0 * np.random.default_rng(3).standard_normal((n_test, 2))
+    deep = SimpleNamespace(total=2.0 * n_test - 3.8 * sd, weighted=0.3 * z_nom)
+    idle = SimpleNamespace(total=2.0 * n_test - 3.8 * sd, weighted=z_nom.copy())
+    verified = {"input_gain": deep, "viscous_pendulum": idle}
+    small = check_floor(verified, z_nom, n_test, sd, 8.8, Options())
+    assert small["below_floor"] == ["input_gain"]
+    assert small["left_sigma"]["input_gain"] == pytest.approx(-3.8)
+    large = check_floor(verified, z_nom, n_test, sd, 5700.0, Options())
+    assert large["below_floor"] == []
+    # The line is min_explained's: under 50 sigma 3.8 sd matters where a verdict needs 95 %.
+    assert check_floor(verified, z_nom, n_test, sd, 50.0, Options(min_explained=0.95)
+                       )["below_floor"] == ["input_gain"]
+    assert check_floor(verified, z_nom, n_test, sd, 50.0, Options())["below_floor"] == []

@@ -19,9 +19,10 @@ Protocol (the manual one, made mechanical):
    The floor must be noise alone: a simulator-scored single that gains
    significantly and leaves more than ``floor_slack_sigma`` sd less than
    the floor shows that it is not (what an effect does at the finest time
-   scale was measured as noise). No share of the gap can then be trusted,
-   so the verdict is ``unexplained``, with the singles that went below the
-   floor (``floor_check``).
+   scale was measured as noise). Where that error is material, more than
+   ``1 - min_explained`` of the gap corrected by it, no share of the gap
+   can be trusted, so the verdict is ``unexplained``, with the singles that
+   went below the floor (``floor_check``).
 5. Which: the rows are cut into blocks of ``block_s`` (``furuta gap
    --block``); every ``holdout_every``-th block is held out, and both parts
    need ``_MIN_PART`` rows (a recording too short for its blocks is refused
@@ -367,7 +368,7 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
     # and a combination takes away what that single left at the finest time
     # scale (viscous_arm+input_delay leaves 9.6 sd less than the floor of
     # input_delay's residual); a floor measured on the combination is lower.
-    floor_check = _floor_check(verified, z_nom, n_test, sd, options)
+    floor_check = check_floor(verified, z_nom, n_test, sd, gap_sigma, options)
     for name in floor_check["below_floor"]:
         notes.setdefault(name, []).append(
             f"leaves {-floor_check['left_sigma'][name]:.1f} sigma less than the floor: the "
@@ -528,22 +529,29 @@ def _share_of_seen(z_nom: np.ndarray, single: Scored, grown: Scored) -> float:
     return first / (first + more) if first + more > 0 else 1.0
 
 
-def _floor_check(verified: Mapping[str, Scored], z_nom: np.ndarray, n_test: int, sd: float,
-                 options: Options) -> dict:
+def check_floor(verified: Mapping[str, Scored], z_nom: np.ndarray, n_test: int, sd: float,
+                 gap_sigma: float, options: Options) -> dict:
     """What each simulator-scored fit leaves above the floor, sd, and which go below it.
 
     Under the floor's own noise a fit leaves at least the floor less a few
     sd (the right verdicts of the validation left -0.6 sd at the lowest).
     A fit that leaves clearly less (``floor_slack_sigma``) by removing
     something (a significant gain, ``min_sigma``) shows that the floor holds
-    signal. A floor that is merely too high for every model, the nominal
-    too, is not flagged: nothing was removed, and the gap is ``none``.
+    signal. It is flagged where that error E matters: E more than ``1 -
+    min_explained`` of the gap corrected by it (gap + E), enough to carry a
+    share across the verdict's line. A floor 3.7 sd too high under a gap of
+    5700 sigma (Coulomb friction with a mass off, encoders, on ``identify``)
+    moves every share by 0.06 % and is not flagged. A floor that is merely
+    too high for every model, the nominal too, is not flagged either:
+    nothing was removed, and the gap is ``none``.
     """
     left = {name: (s.total - 2.0 * n_test) / sd for name, s in verified.items()}
+    spare = 1.0 - options.min_explained
     below = [name for name, s in verified.items() if left[name] < -options.floor_slack_sigma
+             and -left[name] > spare * (gap_sigma - left[name])
              and significance(z_nom, s.weighted) >= options.min_sigma]
     return {"left_sigma": left, "slack_sigma": options.floor_slack_sigma,
-            "below_floor": sorted(below, key=left.get)}
+            "material_share": spare, "below_floor": sorted(below, key=left.get)}
 
 
 def _why_unexplained(floor_check: dict, partial: Optional[Scored],
