@@ -530,7 +530,7 @@ def _share_of_seen(z_nom: np.ndarray, single: Scored, grown: Scored) -> float:
 
 
 def check_floor(verified: Mapping[str, Scored], z_nom: np.ndarray, n_test: int, sd: float,
-                 gap_sigma: float, options: Options) -> dict:
+                gap_sigma: float, options: Options) -> dict:
     """What each simulator-scored fit leaves above the floor, sd, and which go below it.
 
     Under the floor's own noise a fit leaves at least the floor less a few
