@@ -544,6 +544,29 @@ def check_floor(verified: Mapping[str, Scored], z_nom: np.ndarray, n_test: int, 
     moves every share by 0.06 % and is not flagged. A floor that is merely
     too high for every model, the nominal too, is not flagged either:
     nothing was removed, and the gap is ``none``.
+
+    Parameters
+    ----------
+    verified : mapping of str to Scored
+        The simulator-scored singles, by name.
+    z_nom : ndarray
+        The nominal's held-out residual, noise units.
+    n_test : int
+        Held-out rows; the floor is ``2 n_test`` noise variances.
+    sd : float
+        Standard deviation of the held-out sum of squares under noise alone,
+        noise variances.
+    gap_sigma : float
+        The held-out gap above the floor, in ``sd``.
+    options : Options
+        ``floor_slack_sigma``, ``min_sigma`` and ``min_explained``.
+
+    Returns
+    -------
+    dict
+        ``left_sigma`` (what each single leaves above the floor, sd),
+        ``slack_sigma``, ``material_share`` and ``below_floor`` (the flagged
+        singles, deepest first).
     """
     left = {name: (s.total - 2.0 * n_test) / sd for name, s in verified.items()}
     spare = 1.0 - options.min_explained
