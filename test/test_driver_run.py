@@ -63,7 +63,8 @@ def test_the_identify_experiment_runs_through_the_driver_inside_its_limits(ros_d
     identify.arm_range (+ margin) of its start."""
     import numpy as np
     from furuta_common.processes import ros_environment
-    from furuta_common.topics import DRIVER_OUTPUT, DRIVER_OUTPUT_LAYOUT
+    from furuta_common.topics import DRIVER_OUTPUT
+    from driver_rig import LIMITED, U
     from furuta_analysis.analyze import signals_from_bag
     from furuta_bag.bagfile import read_bag
     from furuta_control.controller import FAULT, IDENTIFY
@@ -95,8 +96,7 @@ def test_the_identify_experiment_runs_through_the_driver_inside_its_limits(ros_d
     # The program swings the whole range: the arm is not still.
     assert np.ptp(signals.phi[running]) > control["identify.arm_range"]
     outputs = np.array([m.data for _, m in contents.messages[DRIVER_OUTPUT]])
-    u_sent = outputs[:, DRIVER_OUTPUT_LAYOUT.index("u_sent")]
-    limited = outputs[:, DRIVER_OUTPUT_LAYOUT.index("limited")]
+    u_sent, limited = outputs[:, U], outputs[:, LIMITED]
     assert np.abs(u_sent).max() <= control["identify.amplitude"] + 1e-9
     assert control["identify.amplitude"] < driver["command_limit"] and not limited.any()
     # It drives the motor: most of the amplitude is used.

@@ -34,6 +34,7 @@ import yaml
 from rosgraph_msgs.msg import Clock
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
+from rclpy.publisher import Publisher
 from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -207,14 +208,17 @@ def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
         if options.plant == "driver":
             client.wait_for_nodes([DRIVER_NODE], timeout_s=60.0)
             _driver_transition(client, Transition.TRANSITION_CONFIGURE, "configure")
-        _wait_for_graph(client, group, options.nodes, recording=options.records_states)
+        # Made before the graph is awaited, so that the wait covers its match too.
+        hold = client.publisher(Float64, topics.SIM_HOLD_UNTIL, LATCHED_QOS)
+        _wait_for_graph(client, group, options.nodes, recording=options.records_states,
+                        hold=hold if PLANT_NODE in options.nodes else None)
         if options.plant == "driver":
             # Active (states out, motor driven) only now, so the run starts at t = 0.
             _driver_transition(client, Transition.TRANSITION_ACTIVATE, "activate")
         progress(f"furuta run: graph up ({'lockstep' if options.lockstep else 'real time'}), "
                  f"playing {options.scenario.name} for {options.scenario.duration_s} s")
         play_start = time.monotonic()
-        _play(client, group, collected, options)
+        _play(client, hold, collected, options)
         wall = time.monotonic() - wall_start
         play_wall = time.monotonic() - play_start
         if options.bag_path is not None:
@@ -451,7 +455,11 @@ def _driver_transition(client: GraphClient, transition: int, name: str,
 
 
 def _wait_for_graph(client: GraphClient, group: ProcessGroup, nodes: list[str],
-                    recording: bool = False) -> None:
+                    recording: bool = False, hold: Optional[Publisher] = None) -> None:
+    """Wait until every node is up and its topics are connected; with ``hold`` (the
+    simulated plant's hold publisher), until the plant has matched it too: a release
+    sent before the match arrives only when discovery ends (0.5 s seen under load),
+    and t = 0 would be stamped that much before the plant moves."""
     def ready() -> bool:
         if group.failed():
             raise GraphError("a node exited at start")
@@ -460,7 +468,8 @@ def _wait_for_graph(client: GraphClient, group: ProcessGroup, nodes: list[str],
         return (node.count_subscribers(topics.JOINT_STATES) >= 2 + int(recording)
                 and node.count_publishers(topics.COMMAND) >= 1
                 and node.count_subscribers(topics.COMMAND) >= 2
-                and node.count_subscribers(topics.FRICTION_ESTIMATE) >= 1)
+                and node.count_subscribers(topics.FRICTION_ESTIMATE) >= 1
+                and (hold is None or hold.get_subscription_count() > 0))
     client.wait_for_nodes(list(nodes) + ([RECORDER_NODE] if recording else []),
                           timeout_s=60.0)
     client.wait_for(ready, 60.0, "the nodes' topics to connect")
@@ -486,19 +495,12 @@ def _apply(client: GraphClient, scenario: Scenario, t: float, nodes: list[str]) 
         progress(f"  t = {t:6.2f} s  called {service}")
 
 
-def _play(client: GraphClient, group: ProcessGroup, collected: _Collector,
+def _play(client: GraphClient, hold: Publisher, collected: _Collector,
           options: RunOptions) -> None:
     scenario = options.scenario
     marks = sorted(set(scenario.event_times()) | {scenario.duration_s})
     # The simulated plant starts held: in lockstep it is released up to each
     # event in turn, in real time once, at t = 0 (a rig's driver is activated).
-    hold = client.publisher(Float64, topics.SIM_HOLD_UNTIL, LATCHED_QOS)
-    if PLANT_NODE in options.nodes:
-        # A publisher made just now is not yet discovered: a release sent before the
-        # plant has matched it arrives only when discovery ends (0.5 s seen under
-        # load), and t = 0 would be stamped that much before the plant moves.
-        client.wait_for(lambda: hold.get_subscription_count() > 0, 30.0,
-                        f"{PLANT_NODE} to subscribe {topics.SIM_HOLD_UNTIL}")
     if options.lockstep:
         for t in marks:
             hold.publish(Float64(data=t))
