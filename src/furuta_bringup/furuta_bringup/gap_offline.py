@@ -29,7 +29,7 @@ from furuta_bag.bagfile import BagContents
 from furuta_control.controller import OFF, Controller
 from furuta_gap.data import Recording
 from furuta_gap.diagnose import NullRecorder
-from furuta_gap.sensor_pipelines import PipelineConfig, make_pipeline
+from furuta_gap.sensor_pipelines import PipelineConfig, make_pipeline, pipeline_like
 from furuta_gap.truth_plant import TruthPlant
 
 from .plant_config import plant_values
@@ -222,21 +222,28 @@ NULL_SEED = 7919
 
 def null_recorder(*, scenario: Union[str, Scenario], h: float,
                   controller_values: Mapping = {}, seed: int = NULL_SEED
-                  ) -> Callable[[Mapping], Recording]:
-    """Recordings of one experiment on other plants: the broad family's null.
+                  ) -> NullRecorder:
+    """Recordings of one experiment on other plants: the broad family's null, the fit's rerun.
 
     For :func:`furuta_gap.diagnose.diagnose` (``null=``). Each call runs
     ``scenario`` with the controller at ``controller_values`` on a plant with
-    the given values, with Gaussian noise at the plant values' ``noise.*``
-    on every state: on the nominal truth plants that noise made the largest
-    noise-alone gains of the broad family (7.7-8.0 sigma on ``gap``, at most
-    2.6 with encoders), so the null errs towards the simpler effect.
+    the given values. By default with Gaussian noise at the plant values'
+    ``noise.*`` on every state: on the nominal truth plants that noise made
+    the largest noise-alone gains of the broad family (7.7-8.0 sigma on
+    ``gap``, at most 2.6 with encoders), so the null errs towards the
+    simpler effect. With ``sensors`` (a diagnosis's sensor report), through
+    the pipeline that makes data like the recording's
+    (:func:`furuta_gap.sensor_pipelines.pipeline_like`): the encoders'
+    grids and the velocity filter, which bias a fit in closed loop.
     """
     gaussian = PipelineConfig("gaussian")
 
-    def record(values: Mapping) -> Recording:
-        return record_offline(values, pipeline=gaussian, seed=seed, h=h, scenario=scenario,
-                              controller_values=controller_values)
+    def record(values: Mapping, *, sensors: Optional[Mapping] = None) -> Recording:
+        pipeline, noise = gaussian, {}
+        if sensors is not None:
+            pipeline, noise, _ = pipeline_like(sensors, h)
+        return record_offline({**values, **noise}, pipeline=pipeline, seed=seed, h=h,
+                              scenario=scenario, controller_values=controller_values)
 
     return record
 

@@ -68,7 +68,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Callable, Mapping, Optional
+from typing import Callable, Mapping, Optional, Protocol
 
 import numpy as np
 
@@ -81,17 +81,29 @@ from .experiments import separating_experiment
 from .fit import Fit, at_bound
 from .floor import Floor, angle_noise_guess, measure_floor, pipeline_gain
 from .model import joint_forces, multi_step_error, one_step, unit_residual, window_starts
+from .rigid_body import InertialError, debiased
 from .search import Choice, EffectSearch, Scored, significance
+from .sensor_pipelines import pipeline_like
 from .sensing_choice import residual_for, sensor_report
 from .stats import floor_sd, gap_share, variance_inflation
 from .where import channel_shares, excess, regimes, structure, velocity_curve
 
 Progress = Callable[[str], None]
 
-#: Plant values -> a recording of the same experiment, in the same closed
-#: loop, on a plant with those values: the null of a broad family's lead
-#: (:func:`broad_lead`, :func:`furuta_gap.broad.null_outcome`).
-NullRecorder = Callable[[Mapping], Recording]
+
+class NullRecorder(Protocol):
+    """Plant values -> a recording of the same experiment, in the same closed loop,
+    on a plant with those values.
+
+    The null of a broad family's lead (:func:`broad_lead`,
+    :func:`furuta_gap.broad.null_outcome`), with the recorder's own sensors;
+    and, with ``sensors`` (the diagnosis's sensor report), the rerun that
+    measures a ``rigid_body`` fit's own bias (:func:`rerun_bias`), through
+    sensors like the recording's.
+    """
+
+    def __call__(self, values: Mapping, *, sensors: Optional[Mapping] = None) -> Recording:
+        ...
 
 #: Fewest rows in the held-out part and in the training part.
 _MIN_PART = 100
@@ -429,6 +441,10 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
         result["unexplained"] = {**_where_it_lies(result),
                                  "because": _why_unexplained(floor_check, partial, notes)}
     result["data"]["velocity"] = prep.sensors
+    if chosen is not None and RIGID_BODY in verdict.split("+"):
+        effects[0][RIGID_BODY] = _bias_checked(effects[0][RIGID_BODY], chosen.fit, nominal,
+                                               prep.sensors, null, null_unavailable,
+                                               options, progress)
     diagnosis = Diagnosis(result, None, ctx, residual, weight, prep.floor, test=test)
     if starts.size:
         progress(f"gap: {horizon}-step predictions from {starts.size} held-out starts")
@@ -736,6 +752,49 @@ def broad_lead(rec: Recording, nominal: Mapping, broad_candidates, simpler_candi
         fits = search.reweight(1.0 / floor.sigma(prep.ctx), fits)
     before = fits[1].weighted if len(fits) > 1 else search.nominal_weighted
     return significance(before, fits[0].weighted)
+
+
+def rerun_bias(fit: Fit, nominal: Mapping, sensors: Mapping, null: NullRecorder, *,
+               options: Options = Options()) -> dict:
+    """The ``rigid_body`` report of ``fit``'s effects fitted again to a rerun.
+
+    The rerun is the experiment recorded on ``fit``'s own plant through
+    sensors like the recording's (``null(fit.values, sensors=sensors)``);
+    the effects are fitted as :func:`diagnose` fits them (force model,
+    simulator, refined, on the floor measured again on the fit), so what the
+    report finds beyond ``fit.values`` is the fit's own bias
+    (:func:`furuta_gap.rigid_body.debiased`).
+    """
+    rec = null(fit.values, sensors=sensors)
+    prep = prepare(rec, nominal, options=options)
+    test = held_out(rec.t[prep.ctx.k], options.block_s, options.holdout_every)
+    search = EffectSearch(prep.nominal, prep.ctx, prep.residual, prep.weight, test, _quiet)
+    again = _verify(search, search.force_score(search.fit(list(fit.candidates))))
+    floor = remeasure_floor(prep, again.fit.values)
+    if floor is not prep.floor:
+        search.reweight(1.0 / floor.sigma(prep.ctx), [again])
+    return search.inertial(again.fit)
+
+
+def _bias_checked(report: dict, fit: Fit, nominal: Mapping, sensors: Mapping,
+                  null: Optional[NullRecorder], null_unavailable: str, options: Options,
+                  progress: Progress) -> dict:
+    """The verdict's ``rigid_body`` report with its bias taken out, or why it was not."""
+    if "error" in report:
+        return report
+    if null is None:
+        return {**report, "bias_check": {"skipped": "no rerun of the experiment" + (
+            f" ({null_unavailable})" if null_unavailable else "") + ": a, b, c, d as fitted"}}
+    progress("gap: the experiment recorded again on the fitted plant, through sensors like "
+             "the recording's, for the fit's own bias")
+    try:
+        out = debiased(report, rerun_bias(fit, nominal, sensors, null, options=options),
+                       fit.values)
+    except (GapError, InertialError, KeyError, TypeError) as exc:
+        return {**report, "bias_check": {"skipped": f"the rerun measured no bias ({exc}): "
+                                                    "a, b, c, d as fitted"}}
+    out["bias_check"] = {"sensors": pipeline_like(sensors, float(nominal["sample_period_s"]))[2]}
+    return out
 
 
 def _verify(search: EffectSearch, s: Scored) -> Scored:

@@ -16,6 +16,11 @@ changes only the friction's share of the torque (friction is in u units),
 so without friction only the ratios a/k, b/k, c/k and d/k are determined.
 :func:`inertial_report` says how well each ratio and their common scale are
 determined, from the force model's Jacobian in the logarithms.
+
+A fit in closed loop is biased where the sensors' errors reach the command
+(a coarse encoder's are neither white nor independent of the motion), and
+a spread from the Jacobian does not count that. :func:`debiased` takes out
+the bias a rerun of the experiment on the fitted plant itself measures.
 """
 from __future__ import annotations
 
@@ -185,3 +190,56 @@ def _covariance(jac: np.ndarray, s2: float):
     if not np.all(np.isfinite(normal)) or np.linalg.cond(normal) > 1e13:
         return None
     return np.linalg.inv(normal) * s2
+
+
+def debiased(report: Mapping, rerun: Mapping, values: Mapping) -> dict:
+    """``report`` with the fit's own bias, measured on a rerun, taken out.
+
+    Parameters
+    ----------
+    report : mapping
+        :func:`inertial_report` of the fit.
+    rerun : mapping
+        :func:`inertial_report` of the same effects fitted the same way to
+        a recording of the same experiment on the fitted plant ``values``
+        itself: what that fit finds beyond ``values`` is the bias.
+    values : mapping
+        The fitted plant (its lengths are held).
+
+    Returns
+    -------
+    dict
+        ``report`` with each of a, b, c, d divided by (rerun / fitted) (its
+        logarithm shifted by the bias), its variance and ``log_covariance``
+        the sum of the two fits' (the bias is measured with the rerun's
+        noise), ``ratio`` and ``corrected`` to match; ``bias``: per name the
+        relative bias, rerun / fitted - 1; ``raw``: the values before.
+
+    Raises
+    ------
+    InertialError
+        When the debiased a, b, c, d need a mass or an inertia that is not
+        positive.
+    """
+    out = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in report.items()}
+    shift, raw, fixed = {}, {}, {}
+    for name in "abcd":
+        entry, again = report[name], rerun[name]
+        shift[name] = math.log(again["value"] / entry["value"])
+        value = entry["value"] * math.exp(-shift[name])
+        raw[name] = entry["value"]
+        fixed[name] = value
+        sds = (entry["sd"], again["sd"])
+        sd_log = (None if None in sds else
+                  math.hypot(sds[0] / entry["value"], sds[1] / again["value"]))
+        out[name].update(value=value, ratio=value / entry["nominal"],
+                         sd=None if sd_log is None else value * sd_log,
+                         ratio_sd=None if sd_log is None else value / entry["nominal"] * sd_log)
+    corrected = with_inertial(values, *(fixed[n] for n in "abcd"))
+    out["corrected"] = {k: corrected[k] for k in RIGID_BODY_KEYS}
+    both = (report.get("log_covariance"), rerun.get("log_covariance"))
+    out["log_covariance"] = (None if None in both else
+                             (np.asarray(both[0]) + np.asarray(both[1])).tolist())
+    out["bias"] = {n: math.expm1(shift[n]) for n in "abcd"}
+    out["raw"] = raw
+    return out

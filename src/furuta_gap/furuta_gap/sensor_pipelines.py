@@ -268,3 +268,61 @@ def pipeline_configs(seed: int) -> dict[str, PipelineConfig]:
                     lag_samples=lag)
     return {"gaussian": PipelineConfig("gaussian"),
             **{kind: PipelineConfig(kind, **encoders) for kind in _ENCODER_KINDS}}
+
+
+def pipeline_like(sensors: Mapping, h: float) -> tuple[PipelineConfig, dict, str]:
+    """The pipeline that makes data like a recording's, from its sensor report.
+
+    Parameters
+    ----------
+    sensors : mapping
+        The diagnosis's sensor report (``result["data"]["velocity"]``, from
+        :func:`furuta_gap.sensing_choice.sensor_report`): the angles' grids
+        and where the velocities come from.
+    h : float
+        Sample period, s.
+
+    Returns
+    -------
+    config : PipelineConfig
+        Encoders of the detected counts per turn where both angles are on a
+        grid, with the velocities as detected: a filtered difference
+        (``encoder_filtered`` at its tau), a lagged estimate
+        (``encoder_lagged`` at its lag, at least the backward difference's
+        half sample), absent (``angles_only``), otherwise the plain
+        difference of the counts. Gaussian noise where an angle is
+        continuous.
+    noise : dict
+        ``noise.*`` values for a Gaussian pipeline where the report measured
+        them (an independent velocity's noise); empty otherwise.
+    description : str
+        One line saying what was chosen and why.
+    """
+    counts = [(sensors.get(f"{n}_quantisation") or {}).get("counts_per_turn")
+              for n in ("theta", "phi")]
+    velocity = [sensors.get(n) or {} for n in ("theta_dot", "phi_dot")]
+    kinds = [v.get("kind") for v in velocity]
+    if not all(isinstance(n, int) and n >= 1 for n in counts):
+        noise = {key: float(v["noise_sigma"]) for key, v in
+                 zip(("noise.theta_dot", "noise.phi_dot"), velocity)
+                 if v.get("kind") == "independent" and v.get("noise_sigma") is not None}
+        return (PipelineConfig("gaussian"), noise,
+                "Gaussian noise (an angle is not on an encoder's grid)")
+    grid = dict(counts_theta=int(counts[0]), counts_phi=int(counts[1]))
+    where = f"encoders of {counts[0]} and {counts[1]} counts per turn"
+    taus = [v.get("tau_s") for v in velocity if v.get("kind") == "filtered_difference"]
+    lags = [v.get("lag_s") for v in velocity if v.get("kind") == "lagged_estimate"]
+    if "filtered_difference" in kinds and all(t is not None for t in taus):
+        tau = float(np.mean(taus))
+        return (PipelineConfig("encoder_filtered", **grid, filter_tau_s=tau), {},
+                f"{where}, velocities a difference filtered at tau {1e3 * tau:.3g} ms")
+    if "lagged_estimate" in kinds and all(lag is not None for lag in lags):
+        samples = max(0.5, float(np.mean(lags)) / h)
+        return (PipelineConfig("encoder_lagged", **grid, lag_samples=samples), {},
+                f"{where}, velocities a tracking loop {samples:.3g} samples behind")
+    if all(k == "absent" for k in kinds):
+        return (PipelineConfig("angles_only", **grid), {},
+                f"{where}, no velocities logged")
+    return (PipelineConfig("encoder_filtered", **grid), {},
+            f"{where}, velocities the plain difference of the counts (logged ones: "
+            f"{', '.join(str(k) for k in kinds)})")
