@@ -105,6 +105,7 @@ class NullRecorder(Protocol):
     def __call__(self, values: Mapping, *, sensors: Optional[Mapping] = None) -> Recording:
         ...
 
+
 #: Fewest rows in the held-out part and in the training part.
 _MIN_PART = 100
 #: Fewest samples in a block: more than the longest input delay the search
