@@ -16,6 +16,7 @@ import math
 import numpy as np
 import pytest
 
+from furuta_cli.verbs.gap import rigid_body_lines
 from furuta_gap.data import usable_intervals
 from furuta_gap.diagnose import diagnose
 from furuta_gap.model import joint_forces, make_context, noise_sigma, one_step
@@ -131,3 +132,33 @@ def test_an_inertia_error_is_named_rigid_body_with_its_size(runs, which):
     assert set(rb["determined"]) <= {"a/k", "b/k", "c/k", "d/k"}
     corrected = NOMINAL | rb["corrected"]
     assert inertial(corrected) == pytest.approx({n: rb[n]["value"] for n in "abcd"}, rel=1e-9)
+    assert "no rerun" in rb["bias_check"]["skipped"] and "bias" not in rb
+    text = "\n".join(rigid_body_lines(result["effects"]))
+    assert "bias not measured: no rerun of the experiment" in text
+
+
+def _rerun(values, *, sensors=None):
+    """The test's experiment again on ``values`` in the project's simulator, another seed
+    (a user's own simulator as the diagnosis's null: its sensors are the table's)."""
+    table = {s.name for s in PLANT_TABLE.specs} - {"seed", "sample_period_s"}
+    return run({k: v for k, v in values.items() if k in table}, seed=2)[0]
+
+
+@pytest.mark.slow
+def test_with_a_rerun_the_verdicts_inertias_are_debiased_and_the_text_says_by_how_much(runs):
+    """J x0.85 with a null: the report's bias is what the rerun found, the debiased a, b,
+    c, d are within 3 sd of the truth's, and the text gives the bias of each."""
+    rec, truth = runs["J"]
+    result = diagnose(rec, NOMINAL, null=_rerun).result
+    rb = result["effects"][0]["rigid_body"]
+    true = _closed_form(truth)
+    print("\n" + "; ".join(f"{n}: {rb[n]['value']:.6g} +- {rb[n]['sd']:.2g} (truth {true[n]:.6g},"
+                           f" bias {100 * rb['bias'][n]:+.2f} %)" for n in "abcd"))
+    assert result["verdict"] == "rigid_body"
+    assert set(rb["bias"]) == set("abcd") and "sensors" in rb["bias_check"]
+    for n in "abcd":
+        assert rb[n]["value"] == pytest.approx(rb["raw"][n] / (1.0 + rb["bias"][n]), rel=1e-9)
+        assert abs(rb[n]["value"] - true[n]) <= 3.0 * rb[n]["sd"], n
+    text = "\n".join(rigid_body_lines(result["effects"]))
+    assert "fit's own bias, from a rerun on the fitted plant" in text
+    assert f"b {100 * rb['bias']['b']:+.2f} %" in text

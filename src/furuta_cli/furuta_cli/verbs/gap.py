@@ -299,7 +299,7 @@ def human(r: dict) -> str:
         lines.append(f"{e['name']:<44}{_pct(e['heldout_reduction'])}"
                      f"{e['significance_sigma']:>9.1f}  {params}"
                      + (f"  [not taken: {'; '.join(why)}]" if why else ""))
-    lines += _rigid_body_lines(r["effects"])
+    lines += rigid_body_lines(r["effects"])
     if "one_step" in r:
         o = r["one_step"]
         unit = "u" if sensors.get("residual", "velocity") == "velocity" else "rad"
@@ -335,7 +335,7 @@ def human(r: dict) -> str:
     return "\n".join(lines)
 
 
-def _rigid_body_lines(effects: list) -> list[str]:
+def rigid_body_lines(effects: list) -> list[str]:
     """The nominal's inertias as the first ``rigid_body`` fit has them (the verdict's
     if it is one): a, b, c, d against the nominal, what the data determine and the
     corrected nominal."""
@@ -363,7 +363,17 @@ def _rigid_body_lines(effects: list) -> list[str]:
         lines.append(f"  determined: {', '.join(known)} (the friction fixes the scale)")
     lines.append("  corrected nominal (l, r held): " + ", ".join(
         f"{k} {v:.5g}" for k, v in rb["corrected"].items()))
+    lines.append("  " + _bias_line(rb))
     return lines
+
+
+def _bias_line(rb: dict) -> str:
+    """What the rerun on the fitted plant found of the fit's own bias, one line."""
+    check = rb.get("bias_check") or {}
+    if "bias" not in rb:
+        return f"bias not measured: {check.get('skipped', 'no rerun')}"
+    return ("fit's own bias, from a rerun on the fitted plant (" + check.get("sensors", "")
+            + "), taken out: " + ", ".join(f"{n} {100 * rb['bias'][n]:+.2f} %" for n in "abcd"))
 
 
 def _sensor_line(sensors: dict) -> str:
