@@ -147,9 +147,11 @@ def _rerun(values, *, sensors=None):
 @pytest.mark.slow
 def test_with_a_rerun_the_verdicts_inertias_are_debiased_and_the_text_says_by_how_much(runs):
     """J x0.85 with a null: the report's bias is what the rerun found, the debiased a, b,
-    c, d are within 3 sd of the truth's, and the text gives the bias of each."""
+    c, d are within 3 sd of the truth's and are the augmented plant's, and the text gives
+    the bias of each."""
     rec, truth = runs["J"]
-    result = diagnose(rec, NOMINAL, null=_rerun).result
+    d = diagnose(rec, NOMINAL, null=_rerun)
+    result = d.result
     rb = result["effects"][0]["rigid_body"]
     true = _closed_form(truth)
     print("\n" + "; ".join(f"{n}: {rb[n]['value']:.6g} +- {rb[n]['sd']:.2g} (truth {true[n]:.6g},"
@@ -159,6 +161,7 @@ def test_with_a_rerun_the_verdicts_inertias_are_debiased_and_the_text_says_by_ho
     for n in "abcd":
         assert rb[n]["value"] == pytest.approx(rb["raw"][n] / (1.0 + rb["bias"][n]), rel=1e-9)
         assert abs(rb[n]["value"] - true[n]) <= 3.0 * rb[n]["sd"], n
+    assert inertial(d.augmented) == pytest.approx({n: rb[n]["value"] for n in "abcd"}, rel=1e-9)
     text = "\n".join(rigid_body_lines(result["effects"]))
     assert "fit's own bias, from a rerun on the fitted plant" in text
     assert f"b {100 * rb['bias']['b']:+.2f} %" in text

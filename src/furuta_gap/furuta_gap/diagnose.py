@@ -160,7 +160,7 @@ class Diagnosis:
     """Everything the diagnosis found; ``result`` is the JSON-ready summary."""
 
     result: dict
-    augmented: Optional[dict]          # plant values with the verdict's effects, or None
+    augmented: Optional[dict]          # the verdict's plant (rigid_body debiased) or None
     ctx: Context = field(repr=False)
     residual: np.ndarray = field(repr=False)
     weight: np.ndarray = field(repr=False)
@@ -451,8 +451,11 @@ def diagnose(rec: Recording, nominal: Mapping, *, options: Options = Options(),
         progress(f"gap: {horizon}-step predictions from {starts.size} held-out starts")
         result["multi_step"] = predictions.summary(chosen.fit.values if chosen else None)
     if chosen is not None:
-        diagnosis.augmented = chosen.fit.values
-        diagnosis.change = joint_forces(chosen.fit.values, ctx) - joint_forces(nominal, ctx)
+        # The verdict's plant, with its inertias debiased where a rerun measured the bias.
+        checked = effects[0].get(RIGID_BODY) or {}
+        diagnosis.augmented = {**chosen.fit.values,
+                               **(checked["corrected"] if "bias" in checked else {})}
+        diagnosis.change = joint_forces(diagnosis.augmented, ctx) - joint_forces(nominal, ctx)
         left = chosen.total - 2.0 * n_test
         result["gap"]["left_sigma"] = left / sd
         result["gap"]["left_per_sample"] = left / n_test
