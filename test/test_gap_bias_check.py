@@ -80,7 +80,7 @@ def test_debiasing_divides_out_the_rerun_bias_and_adds_its_variance():
     before = inertial(fitted)
     assert out["bias"]["b"] == pytest.approx(0.02, rel=1e-9)
     assert out["b"]["value"] == pytest.approx(before["b"] / 1.02, rel=1e-12)
-    assert out["raw"]["b"] == before["b"]
+    assert out["raw"]["b"] == {"value": before["b"], "sd": 0.01 * before["b"]}
     for n in "acd":
         assert out[n]["value"] == pytest.approx(before[n], rel=1e-12)
         assert out["bias"][n] == pytest.approx(0.0, abs=1e-12)

@@ -185,6 +185,14 @@ def test_rows_check_the_fitted_inertial_parameters_defensively():
     partial = {**near, "d": {"value": "x", "sd": None}}
     assert _inertial_check(case, _diagnosis(RIGID_BODY, partial).result,
                            RIGID_BODY)["all_within_3sd"] is None
+    # a debiased report: the fit's own value and sd and the bias kept beside
+    debiased = {**near, "raw": {n: {"value": truth[n] * 1.05, "sd": truth[n] * 0.005}
+                                for n in "abcd"}, "bias": {n: 0.049 for n in "abcd"}}
+    check = _inertial_check(case, _diagnosis(RIGID_BODY, debiased).result, RIGID_BODY)
+    assert check["all_within_3sd"] is True
+    assert check["raw"]["b"] == {"value": truth["b"] * 1.05, "sd": truth["b"] * 0.005}
+    assert check["bias"] == {n: 0.049 for n in "abcd"}
+    assert "raw" not in _inertial_check(case, _diagnosis(RIGID_BODY, near).result, RIGID_BODY)
     # no rigid_body in the verdict, or a case without one: nothing to check
     assert _row(case, 1, _diagnosis("input_gain"))["inertial"] is None
     assert not _row(case, 1, _diagnosis("input_gain"))["correct"]

@@ -159,7 +159,8 @@ def test_with_a_rerun_the_verdicts_inertias_are_debiased_and_the_text_says_by_ho
     assert result["verdict"] == "rigid_body"
     assert set(rb["bias"]) == set("abcd") and "sensors" in rb["bias_check"]
     for n in "abcd":
-        assert rb[n]["value"] == pytest.approx(rb["raw"][n] / (1.0 + rb["bias"][n]), rel=1e-9)
+        raw = rb["raw"][n]["value"]
+        assert rb[n]["value"] == pytest.approx(raw / (1.0 + rb["bias"][n]), rel=1e-9)
         assert abs(rb[n]["value"] - true[n]) <= 3.0 * rb[n]["sd"], n
     assert inertial(d.augmented) == pytest.approx({n: rb[n]["value"] for n in "abcd"}, rel=1e-9)
     text = "\n".join(rigid_body_lines(result["effects"]))

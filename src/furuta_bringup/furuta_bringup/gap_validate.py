@@ -258,8 +258,9 @@ def _inertial_check(case: Case, result: dict, verdict: str) -> Optional[dict]:
     ``fitted`` holds the diagnosis's value and sd of each (None where the
     result has none), ``within_3sd`` whether |fitted - truth| <= 3 sd (None
     without a value and a finite sd) and ``all_within_3sd`` whether all
-    four are (None unless each is known). None when the case or the
-    verdict has no rigid_body.
+    four are (None unless each is known); for a debiased report also
+    ``raw`` (the fit's value and sd) and ``bias`` per name. None when the
+    case or the verdict has no rigid_body.
     """
     if not (is_rigid_body(case) and RIGID_BODY in verdict.split("+")):
         return None
@@ -274,8 +275,14 @@ def _inertial_check(case: Case, result: dict, verdict: str) -> Optional[dict]:
         within[name] = (None if value is None or sd is None or sd < 0.0
                         else abs(value - truth[name]) <= INERTIAL_SD * sd)
     known = list(within.values())
-    return {"truth": truth, "fitted": fitted, "within_3sd": within,
-            "all_within_3sd": all(known) if None not in known else None}
+    out = {"truth": truth, "fitted": fitted, "within_3sd": within,
+           "all_within_3sd": all(known) if None not in known else None}
+    raw = report.get("raw")
+    if isinstance(raw, dict):       # debiased: the fit's own figures too
+        out["raw"] = {n: {"value": _number((raw.get(n) or {}).get("value")),
+                          "sd": _number((raw.get(n) or {}).get("sd"))} for n in "abcd"}
+        out["bias"] = {n: _number((report.get("bias") or {}).get(n)) for n in "abcd"}
+    return out
 
 
 def _row(case: Case, seed: int, d) -> dict:

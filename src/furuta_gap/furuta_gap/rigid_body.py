@@ -213,7 +213,8 @@ def debiased(report: Mapping, rerun: Mapping, values: Mapping) -> dict:
         logarithm shifted by the bias), its variance and ``log_covariance``
         the sum of the two fits' (the bias is measured with the rerun's
         noise), ``ratio`` and ``corrected`` to match; ``bias``: per name the
-        relative bias, rerun / fitted - 1; ``raw``: the values before.
+        relative bias, rerun / fitted - 1; ``raw``: per name the ``value`` and
+        ``sd`` before.
 
     Raises
     ------
@@ -227,7 +228,7 @@ def debiased(report: Mapping, rerun: Mapping, values: Mapping) -> dict:
         entry, again = report[name], rerun[name]
         shift[name] = math.log(again["value"] / entry["value"])
         value = entry["value"] * math.exp(-shift[name])
-        raw[name] = entry["value"]
+        raw[name] = {"value": entry["value"], "sd": entry["sd"]}
         fixed[name] = value
         sds = (entry["sd"], again["sd"])
         sd_log = (None if None in sds else
