@@ -81,7 +81,7 @@ from .experiments import separating_experiment
 from .fit import Fit, at_bound
 from .floor import Floor, angle_noise_guess, measure_floor, pipeline_gain
 from .model import joint_forces, multi_step_error, one_step, unit_residual, window_starts
-from .rigid_body import InertialError, debiased
+from .rigid_body import debiased
 from .search import Choice, EffectSearch, Scored, significance
 from .sensor_pipelines import pipeline_like
 from .sensing_choice import residual_for, sensor_report
@@ -794,7 +794,7 @@ def _bias_checked(report: dict, fit: Fit, nominal: Mapping, sensors: Mapping,
     try:
         out = debiased(report, rerun_bias(fit, nominal, sensors, null, options=options),
                        fit.values)
-    except (GapError, InertialError, KeyError, TypeError) as exc:
+    except (ValueError, KeyError, TypeError) as exc:     # GapError, InertialError among them
         return {**report, "bias_check": {"skipped": f"the rerun measured no bias ({exc}): "
                                                     "a, b, c, d as fitted"}}
     out["bias_check"] = {"sensors": pipeline_like(sensors, float(nominal["sample_period_s"]))[2]}
