@@ -7,7 +7,8 @@ with 2048/4000-count encoders: b 1.9 % low at 5.6 sd). The diagnosis
 records the experiment again on the fitted plant through sensors like the
 recording's (:func:`furuta_gap.sensor_pipelines.pipeline_like`), fits it
 the same way, and takes out what that fit finds beyond the plant it was
-recorded on (:func:`furuta_gap.rigid_body.debiased`).
+recorded on where that is known to 5 %; elsewhere it widens the sd by it
+(:func:`furuta_gap.rigid_body.debiased`).
 
 The truth plant here is :mod:`furuta_gap.truth_plant` (its own equations,
 integrator and stick-slip), not the simulator the diagnosis fits.
@@ -73,7 +74,8 @@ def _report(values: dict, sd: float) -> dict:
 
 def test_debiasing_divides_out_the_rerun_bias_and_adds_its_variance():
     """Closed forms: value / (rerun / fitted), relative variances summed, the corrected
-    nominal's a, b, c, d the debiased ones; a rerun 2 % high in b gives b 2 % lower."""
+    nominal's a, b, c, d the debiased ones; a rerun 2 % high in b gives b 2 % lower (each
+    known to 1 % and 2 %: under the 5 % line)."""
     fitted = plant_values()
     rerun_plant = {**fitted, "model.J": fitted["model.J"] + 0.02 * inertial(fitted)["b"]}
     out = debiased(_report(fitted, 0.01), _report(rerun_plant, 0.02), fitted)
@@ -81,6 +83,7 @@ def test_debiasing_divides_out_the_rerun_bias_and_adds_its_variance():
     assert out["bias"]["b"] == pytest.approx(0.02, rel=1e-9)
     assert out["b"]["value"] == pytest.approx(before["b"] / 1.02, rel=1e-12)
     assert out["raw"]["b"] == {"value": before["b"], "sd": 0.01 * before["b"]}
+    assert out["debiased"] == list("abcd")
     for n in "acd":
         assert out[n]["value"] == pytest.approx(before[n], rel=1e-12)
         assert out["bias"][n] == pytest.approx(0.0, abs=1e-12)
@@ -88,6 +91,27 @@ def test_debiasing_divides_out_the_rerun_bias_and_adds_its_variance():
     assert out["log_covariance"][1][1] == pytest.approx(0.01 ** 2 + 0.02 ** 2, rel=1e-12)
     assert inertial({**fitted, **out["corrected"]}) == pytest.approx(
         {n: out[n]["value"] for n in "abcd"}, rel=1e-9)
+
+
+def test_a_bias_known_worse_than_five_percent_widens_the_sd_and_moves_nothing():
+    """a, c, d known to 8 % and rerun to 6 % (10 % together): kept, their sd the fit's and
+    the bias's together; b known to 1 % and 2 % is corrected."""
+    fitted = plant_values()
+    report = _report(fitted, 0.08)
+    report["b"] = _report(fitted, 0.01)["b"]
+    rerun = _report(fitted, 0.06)
+    rerun["b"] = _report(fitted, 0.02)["b"]
+    for n in "abcd":
+        rerun[n] = {**rerun[n], "value": rerun[n]["value"] * 1.2}
+    out = debiased(report, rerun, fitted)
+    before = inertial(fitted)
+    assert out["debiased"] == ["b"]
+    assert out["b"]["value"] == pytest.approx(before["b"] / 1.2, rel=1e-12)
+    for n in "acd":
+        assert out[n]["value"] == before[n]
+        assert out[n]["sd"] == pytest.approx(before[n] * math.hypot(0.08, math.log(1.2)),
+                                             rel=1e-12)
+        assert out["bias"][n] == pytest.approx(0.2, rel=1e-12)
 
 
 def test_a_bias_that_leaves_no_positive_masses_is_refused():
@@ -124,16 +148,21 @@ def coarse_encoder_fit():
 
 @pytest.mark.slow
 def test_a_coarse_encoders_bias_is_taken_out(coarse_encoder_fit):
-    """As fitted, b is off by more than 3 sd; debiased, a, b, c, d are each within 3 sd
-    of the truth's, and b is closer to it."""
+    """As fitted, b is off by more than 3 sd; its bias, known to well under 5 %, is taken
+    out and b lands within 3 sd of the truth's. a, c, d (known to about 9 % only) keep their
+    values, their sd widened by the bias the rerun showed; none ends further off in sd."""
     fit, report, truth, rerun = coarse_encoder_fit
     out = debiased(report, rerun, fit.values)
 
     def z(r: dict, n: str) -> float:
         return (r[n]["value"] - truth[n]) / r[n]["sd"]
 
-    print("\n" + "; ".join(f"{n}: as fitted {z(report, n):+.1f} sd, debiased {z(out, n):+.1f} sd"
+    print("\n" + "; ".join(f"{n}: as fitted {z(report, n):+.1f} sd, after {z(out, n):+.1f} sd"
                            f" (bias {100 * out['bias'][n]:+.2f} %)" for n in "abcd"))
     assert abs(z(report, "b")) > 3.0
-    assert all(abs(z(out, n)) <= 3.0 for n in "abcd")
+    assert out["debiased"] == ["b"]
+    assert abs(z(out, "b")) <= 3.0
     assert abs(out["b"]["value"] - truth["b"]) < abs(report["b"]["value"] - truth["b"])
+    for n in "acd":
+        assert out[n]["value"] == report[n]["value"] and out[n]["sd"] > report[n]["sd"]
+    assert all(abs(z(out, n)) < abs(z(report, n)) for n in "abcd")

@@ -158,6 +158,7 @@ def test_with_a_rerun_the_verdicts_inertias_are_debiased_and_the_text_says_by_ho
                            f" bias {100 * rb['bias'][n]:+.2f} %)" for n in "abcd"))
     assert result["verdict"] == "rigid_body"
     assert set(rb["bias"]) == set("abcd") and "sensors" in rb["bias_check"]
+    assert set(rb["debiased"]) == set("abcd")       # each known to well under 5 % here
     for n in "abcd":
         raw = rb["raw"][n]["value"]
         assert rb[n]["value"] == pytest.approx(raw / (1.0 + rb["bias"][n]), rel=1e-9)

@@ -192,8 +192,9 @@ def _covariance(jac: np.ndarray, s2: float):
     return np.linalg.inv(normal) * s2
 
 
-def debiased(report: Mapping, rerun: Mapping, values: Mapping) -> dict:
-    """``report`` with the fit's own bias, measured on a rerun, taken out.
+def debiased(report: Mapping, rerun: Mapping, values: Mapping, *,
+             determined_sd: float = DETERMINED_SD) -> dict:
+    """``report`` with the fit's own bias, measured on a rerun, taken out where it is known.
 
     Parameters
     ----------
@@ -205,16 +206,23 @@ def debiased(report: Mapping, rerun: Mapping, values: Mapping) -> dict:
         itself: what that fit finds beyond ``values`` is the bias.
     values : mapping
         The fitted plant (its lengths are held).
+    determined_sd : float, keyword-only
+        Relative sd of the bias (both fits' spreads together) under which it
+        is taken out.
 
     Returns
     -------
     dict
-        ``report`` with each of a, b, c, d divided by (rerun / fitted) (its
-        logarithm shifted by the bias), its variance and ``log_covariance``
-        the sum of the two fits' (the bias is measured with the rerun's
-        noise), ``ratio`` and ``corrected`` to match; ``bias``: per name the
-        relative bias, rerun / fitted - 1; ``raw``: per name the ``value`` and
-        ``sd`` before.
+        ``report`` where each of a, b, c, d whose bias is known to
+        ``determined_sd`` is divided by (rerun / fitted), its variance (and
+        ``log_covariance``'s) the sum of the two fits' (the bias is measured
+        with the rerun's noise); ``ratio`` and ``corrected`` to match. One
+        whose bias is known worse keeps its value (a correction would be
+        mostly the rerun's noise), and its variance gets the bias's square
+        added. Keys
+        ``bias``: per name the relative bias, rerun / fitted - 1;
+        ``debiased``: the names corrected; ``raw``: per name the ``value``
+        and ``sd`` before.
 
     Raises
     ------
@@ -223,16 +231,20 @@ def debiased(report: Mapping, rerun: Mapping, values: Mapping) -> dict:
         positive.
     """
     out = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in report.items()}
-    shift, raw, fixed = {}, {}, {}
+    shift, raw, fixed, corrected_names = {}, {}, {}, []
     for name in "abcd":
         entry, again = report[name], rerun[name]
         shift[name] = math.log(again["value"] / entry["value"])
-        value = entry["value"] * math.exp(-shift[name])
         raw[name] = {"value": entry["value"], "sd": entry["sd"]}
+        value, sd_log = entry["value"], None
+        if entry["sd"] is not None and again["sd"] is not None:
+            both = math.hypot(entry["sd"] / entry["value"], again["sd"] / again["value"])
+            if both < determined_sd:
+                value, sd_log = value * math.exp(-shift[name]), both
+                corrected_names.append(name)
+            else:
+                sd_log = math.hypot(entry["sd"] / entry["value"], shift[name])
         fixed[name] = value
-        sds = (entry["sd"], again["sd"])
-        sd_log = (None if None in sds else
-                  math.hypot(sds[0] / entry["value"], sds[1] / again["value"]))
         out[name].update(value=value, ratio=value / entry["nominal"],
                          sd=None if sd_log is None else value * sd_log,
                          ratio_sd=None if sd_log is None else value / entry["nominal"] * sd_log)
@@ -242,5 +254,6 @@ def debiased(report: Mapping, rerun: Mapping, values: Mapping) -> dict:
     out["log_covariance"] = (None if None in both else
                              (np.asarray(both[0]) + np.asarray(both[1])).tolist())
     out["bias"] = {n: math.expm1(shift[n]) for n in "abcd"}
+    out["debiased"] = corrected_names
     out["raw"] = raw
     return out

@@ -372,8 +372,11 @@ def _bias_line(rb: dict) -> str:
     check = rb.get("bias_check") or {}
     if "bias" not in rb:
         return f"bias not measured: {check.get('skipped', 'no rerun')}"
+    taken = rb.get("debiased", [])
     return ("fit's own bias, from a rerun on the fitted plant (" + check.get("sensors", "")
-            + "), taken out: " + ", ".join(f"{n} {100 * rb['bias'][n]:+.2f} %" for n in "abcd"))
+            + "), taken out where known to 5 %: " + ", ".join(
+                f"{n} {100 * rb['bias'][n]:+.2f} %" + ("" if n in taken else " (kept, in its sd)")
+                for n in "abcd"))
 
 
 def _sensor_line(sensors: dict) -> str:
