@@ -7,12 +7,20 @@ the test process if it is killed.
 """
 import itertools
 import os
+import signal
 import sys
 from pathlib import Path
 
 import pytest
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# The signal tests check a process started the ordinary way. Under nohup, or as a
+# background job of a script, the suite inherits SIGHUP or SIGINT ignored, Python then
+# leaves SIGINT alone at start, and every process a test starts inherits the same: the
+# verbs rightly keep an ignored SIGHUP ignored. Found when CI was started with nohup.
+signal.signal(signal.SIGINT, signal.default_int_handler)
+for _sig in (signal.SIGTERM, signal.SIGHUP):
+    signal.signal(_sig, signal.SIG_DFL)
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = ROOT / "params"
 _domains = itertools.count()
