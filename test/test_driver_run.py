@@ -5,6 +5,8 @@ import sys
 
 import pytest
 
+from short_runs import BALANCE, short_balance
+
 pytestmark = pytest.mark.graph
 
 
@@ -14,15 +16,19 @@ def _furuta(*args, env, timeout=300):
 
 
 @pytest.mark.timeout(400)
-def test_swing_up_and_balance_through_the_driver_and_the_emulator(ros_domain, tmp_path):
+@pytest.mark.parametrize("size", ["quick", pytest.param("full", marks=pytest.mark.slow)])
+def test_swing_up_and_balance_through_the_driver_and_the_emulator(size, ros_domain, tmp_path):
     """As on the simulated plant: caught, then |theta| small for the whole balance phase;
-    the bag says it came from the driver and holds what went to the motor."""
+    the bag says it came from the driver and holds what went to the motor (quick: the
+    first 15 s of ``balance``; full: all 40 s)."""
     from furuta_common.processes import ros_environment
     from furuta_analysis.analyze import signals_from_bag
     from furuta_bag.bagfile import read_bag
+    from furuta_bringup.scenario import load_scenario
     env = ros_environment(ros_domain)
     bag = tmp_path / "driver_run"
-    out = _furuta("run", "--plant", "driver", "--scenario", "balance", "--bag", bag, "--json",
+    scenario = BALANCE if size == "full" else short_balance(tmp_path)
+    out = _furuta("run", "--plant", "driver", "--scenario", scenario, "--bag", bag, "--json",
                   env=env)
     assert out.returncode == 0, out.stderr[-3000:]
     run = json.loads(out.stdout)
@@ -36,7 +42,9 @@ def test_swing_up_and_balance_through_the_driver_and_the_emulator(ros_domain, tm
     assert balance["theta_rms"] < 0.02
     contents = read_bag(bag)
     assert contents.custom_data["plant"] == "driver"
-    assert contents.counts.get("/furuta/driver/output", 0) > 3000
+    # Three quarters of the run's 100 Hz samples at least (3000 of the 40 s run's).
+    seconds = load_scenario(str(scenario)).duration_s
+    assert contents.counts.get("/furuta/driver/output", 0) > 75 * seconds
     signals, facts = signals_from_bag(contents)
     after = signals.t > run["catch_time_s"] + 0.5
     assert abs(signals.theta[after]).max() < 0.05

@@ -6,19 +6,24 @@ import sys
 import numpy as np
 import pytest
 
+from short_runs import BALANCE, short_balance
+
 pytestmark = pytest.mark.graph
 
 
 @pytest.mark.timeout(300)
-def test_a_realtime_run_holds_the_plant_until_the_scenario_starts(ros_domain, tmp_path):
+@pytest.mark.parametrize("size", ["quick", pytest.param("full", marks=pytest.mark.slow)])
+def test_a_realtime_run_holds_the_plant_until_the_scenario_starts(size, ros_domain, tmp_path):
     """The plant stands silent at rest while the graph connects: the first recorded
-    state is the hanging pendulum just after t = 0, and the swing-up is timed from there."""
+    state is the hanging pendulum just after t = 0, and the swing-up is timed from there
+    (quick: the first 15 s of ``balance``; full: all 40 s)."""
     from furuta_common.processes import ros_environment
     from furuta_analysis.analyze import signals_from_bag
     from furuta_bag.bagfile import read_bag
     bag = tmp_path / "realtime_run"
+    scenario = BALANCE if size == "full" else str(short_balance(tmp_path))
     out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "run", "--realtime",
-                          "--scenario", "balance", "--bag", str(bag), "--json"],
+                          "--scenario", scenario, "--bag", str(bag), "--json"],
                          capture_output=True, text=True, timeout=240,
                          env=ros_environment(ros_domain))
     assert out.returncode == 0, out.stderr[-3000:]
