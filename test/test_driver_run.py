@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from short_runs import BALANCE, short_balance
+from short_runs import SIZES, balance_run
 
 pytestmark = pytest.mark.graph
 
@@ -16,7 +16,7 @@ def _furuta(*args, env, timeout=300):
 
 
 @pytest.mark.timeout(400)
-@pytest.mark.parametrize("size", ["quick", pytest.param("full", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("size", SIZES)
 def test_swing_up_and_balance_through_the_driver_and_the_emulator(size, ros_domain, tmp_path):
     """As on the simulated plant: caught, then |theta| small for the whole balance phase;
     the bag says it came from the driver and holds what went to the motor (quick: the
@@ -24,10 +24,9 @@ def test_swing_up_and_balance_through_the_driver_and_the_emulator(size, ros_doma
     from furuta_common.processes import ros_environment
     from furuta_analysis.analyze import signals_from_bag
     from furuta_bag.bagfile import read_bag
-    from furuta_bringup.scenario import load_scenario
     env = ros_environment(ros_domain)
     bag = tmp_path / "driver_run"
-    scenario = BALANCE if size == "full" else short_balance(tmp_path)
+    scenario, seconds = balance_run(size, tmp_path)
     out = _furuta("run", "--plant", "driver", "--scenario", scenario, "--bag", bag, "--json",
                   env=env)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -43,7 +42,6 @@ def test_swing_up_and_balance_through_the_driver_and_the_emulator(size, ros_doma
     contents = read_bag(bag)
     assert contents.custom_data["plant"] == "driver"
     # Three quarters of the run's 100 Hz samples at least (3000 of the 40 s run's).
-    seconds = load_scenario(str(scenario)).duration_s
     assert contents.counts.get("/furuta/driver/output", 0) > 75 * seconds
     signals, facts = signals_from_bag(contents)
     after = signals.t > run["catch_time_s"] + 0.5

@@ -6,13 +6,13 @@ import sys
 import numpy as np
 import pytest
 
-from short_runs import BALANCE, short_balance
+from short_runs import SIZES, balance_run
 
 pytestmark = pytest.mark.graph
 
 
 @pytest.mark.timeout(300)
-@pytest.mark.parametrize("size", ["quick", pytest.param("full", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("size", SIZES)
 def test_a_realtime_run_holds_the_plant_until_the_scenario_starts(size, ros_domain, tmp_path):
     """The plant stands silent at rest while the graph connects: the first recorded
     state is the hanging pendulum just after t = 0, and the swing-up is timed from there
@@ -21,7 +21,7 @@ def test_a_realtime_run_holds_the_plant_until_the_scenario_starts(size, ros_doma
     from furuta_analysis.analyze import signals_from_bag
     from furuta_bag.bagfile import read_bag
     bag = tmp_path / "realtime_run"
-    scenario = BALANCE if size == "full" else str(short_balance(tmp_path))
+    scenario, _ = balance_run(size, tmp_path)
     out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "run", "--realtime",
                           "--scenario", scenario, "--bag", str(bag), "--json"],
                          capture_output=True, text=True, timeout=240,
