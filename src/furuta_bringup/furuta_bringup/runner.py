@@ -212,6 +212,11 @@ def run_graph(options: RunOptions) -> tuple[dict, dict[str, dict[str, Any]]]:
         hold = client.publisher(Float64, topics.SIM_HOLD_UNTIL, LATCHED_QOS)
         _wait_for_graph(client, group, options.nodes, recording=options.records_states,
                         hold=hold if PLANT_NODE in options.nodes else None)
+        if not options.lockstep:
+            # The t = 0 events land before the first state does: a state answered in the
+            # controller's default mode would be a swing-up command on a rig running
+            # identify (found in CI: states answered in SWING_UP at the start of identify).
+            _apply(client, options.scenario, 0.0, options.nodes)
         if options.plant == "driver":
             # Active (states out, motor driven) only now, so the run starts at t = 0.
             _driver_transition(client, Transition.TRANSITION_ACTIVATE, "activate")
@@ -514,6 +519,6 @@ def _play(client: GraphClient, hold: Publisher, collected: _Collector,
         start = time.monotonic()
         _mark_scenario_start(options, client.node.get_clock().now().nanoseconds)
         hold.publish(Float64(data=math.inf))
-        for t in marks:
+        for t in (m for m in marks if m > 0.0):        # t = 0's events: before the start
             client.wait_for(lambda t=t: time.monotonic() - start >= t, t + 60.0, f"t = {t} s")
             _apply(client, scenario, t, options.nodes)
