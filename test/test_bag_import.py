@@ -520,8 +520,14 @@ def bad_inputs(logs) -> dict:
     no_command = root / "no_command.csv"
     no_command.write_text("\n".join(text[:3] + [";".join(line.split(";")[:-1]) + ";"
                                                 for line in text[3:200] if line[0] != "#"]))
+    # scipy reads a zero among the first four bytes as a MATLAB v4 header: random bytes with
+    # none there are no MAT file at all, and with one there a broken v4 file (both seeded:
+    # os.urandom made this case fail about one run in sixty).
+    noise = np.random.default_rng(7).integers(1, 256, size=3000, dtype=np.uint8).tobytes()
     garbage = root / "garbage.mat"
-    garbage.write_bytes(os.urandom(3000))
+    garbage.write_bytes(noise)
+    broken_v4 = root / "broken_v4.mat"
+    broken_v4.write_bytes(b"\x00" + noise[1:])
     bad_map = root / "bad_map.yaml"
     bad_map.write_text("arm: arm_deg\npendulum: pend_deg\ncommand: volts\ntime: time_ms\n"
                        "angel_unit: deg\n")
@@ -546,6 +552,7 @@ def bad_inputs(logs) -> dict:
         "no_command_values": ((no_command, *RIG_OPTIONS), ["command column volts has no value"]),
         "missing_file": ((root / "nope.csv", *RIG_OPTIONS), ["nope.csv", "no such file"]),
         "garbage_mat": ((garbage, *RIG_OPTIONS), ["not a MATLAB .mat file"]),
+        "broken_v4_mat": ((broken_v4, *RIG_OPTIONS), ["unreadable MATLAB file"]),
         "mat_missing_variable": ((logs["mat5"], *RIG_OPTIONS), ["no variable 'time_ms'", "t_ms"]),
         "unknown_map_key": ((*rig, "--map", bad_map), ["unknown key 'angel_unit'"]),
         "csv_with_matrix": ((*rig, *RIG_OPTIONS, "--matrix", "rig"), ["--matrix", "not a .mat"]),
