@@ -7,6 +7,7 @@ error: ...``, with exit code 1 and nothing on stdout; an interruption
 from __future__ import annotations
 
 import argparse
+import importlib
 import signal
 import sys
 from typing import Callable, Optional, Sequence
@@ -15,9 +16,7 @@ from furuta_common.errors import UserError
 from furuta_common.processes import DISCOVERY_RANGES, restrict_discovery
 
 from .output import CliError
-from .verbs import analyze, bag, bench, demo, gap, model, nominal, params, report, run
-
-_VERBS = (model, nominal, params, run, analyze, gap, bag, report, bench, demo)
+from .verbs import SUMMARIES
 
 #: Signals that stop a verb as Ctrl-C does: a service manager's stop, a closed terminal.
 _STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
@@ -39,7 +38,12 @@ class _Parser(argparse.ArgumentParser):
                      f"(see {self.prog} --help)\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(verb: Optional[str] = None) -> argparse.ArgumentParser:
+    """The command's parser, with ``verb``'s arguments in full (every verb's if None).
+
+    The other verbs get their name and summary only, so a command imports just the
+    libraries of the verb it runs (``furuta --help`` none of them).
+    """
     parser = _Parser(
         prog="furuta", description="Swing up, balance and diagnose a Furuta pendulum.",
         epilog="--json and --discovery are accepted anywhere on the line.")
@@ -49,9 +53,17 @@ def build_parser() -> argparse.ArgumentParser:
                         help=_DISCOVERY_HELP)
     sub = parser.add_subparsers(dest="verb", required=True, metavar="VERB",
                                 parser_class=_Parser)
-    for verb in _VERBS:
-        verb.add_parser(sub)
+    for name, summary in SUMMARIES.items():
+        if verb is None or name == verb:
+            importlib.import_module(f"{__package__}.verbs.{name}").add_parser(sub)
+        else:
+            sub.add_parser(name, help=summary)
     return parser
+
+
+def _verb_of(argv: Sequence[str]) -> str:
+    """The verb ``argv`` names ("" before one: the top-level help or usage error)."""
+    return argv[0] if argv and not argv[0].startswith("-") else ""
 
 
 def _take_discovery(argv: list[str]) -> tuple[list[str], str]:
@@ -155,7 +167,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except CliError as exc:
         print(f"furuta: error: {exc}", file=sys.stderr)
         return 1
-    parser = build_parser()
+    parser = build_parser(_verb_of(argv))
     args = parser.parse_args(argv)
     args.json = as_json
     args.discovery = discovery

@@ -5,11 +5,12 @@ import argparse
 
 from furuta_analysis.analyze import analyze_bag
 from furuta_bag.bagfile import BagError
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("analyze", help="metrics of a recorded run (any contract bag)")
+    parser = sub.add_parser("analyze", help=SUMMARIES["analyze"])
     parser.add_argument("bag", metavar="BAG")
     parser.set_defaults(run=run)
 

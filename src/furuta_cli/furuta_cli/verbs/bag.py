@@ -8,13 +8,14 @@ from pathlib import Path
 import numpy as np
 
 from furuta_bag.bagfile import BagError, bag_info, read_bag, read_raw
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit
 from furuta_common.console import progress
 from furuta_cli.checks import writable_file
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("bag", help="info, play or export a bag")
+    parser = sub.add_parser("bag", help=SUMMARIES["bag"])
     verbs = parser.add_subparsers(dest="bag_verb", required=True,
                                   metavar="info|play|export|import")
     info = verbs.add_parser("info", help="topics, counts and duration")

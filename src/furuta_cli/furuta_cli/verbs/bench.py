@@ -6,13 +6,13 @@ import os
 import tempfile
 from pathlib import Path
 
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit
 from furuta_common.console import progress
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("bench", help="real-time loop latency and lockstep speed, "
-                            "each against a baseline measured in the same run")
+    parser = sub.add_parser("bench", help=SUMMARIES["bench"])
     parser.add_argument("--periods", default="0.01,0.005", metavar="S1,S2",
                         help="sample periods to measure the real-time loop at (s)")
     parser.add_argument("--seconds", type=float, default=10.0,

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit
 from furuta_common.console import progress
 from furuta_bringup.runner import RunOptions, run_graph
@@ -18,8 +19,7 @@ from .report import make_report
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("demo", help="the seed scenario on the simulated plant, "
-                            "with bag, report and summary")
+    parser = sub.add_parser("demo", help=SUMMARIES["demo"])
     parser.add_argument("--out", metavar="DIR", default="runs",
                         help="where the bag and report go (default: runs/)")
     parser.add_argument("--seed", type=int, default=0)

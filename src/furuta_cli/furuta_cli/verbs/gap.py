@@ -18,6 +18,7 @@ from furuta_sim.plant_params import PLANT_TABLE
 from furuta_bag.bagfile import BagError
 from furuta_analysis.gap_input import recording_from_bag
 from furuta_bringup.gap_offline import null_of_bag
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit, jsonable
 from furuta_common.console import progress
 from furuta_bringup.plant_config import plant_values
@@ -27,7 +28,7 @@ from furuta_cli.checks import writable_dir
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
-        "gap", help="sim-to-real gap diagnosis of a bag (or: gap validate)",
+        "gap", help=SUMMARIES["gap"],
         description="Diagnose where a recording departs from the nominal plant model, "
                     "which effect explains it and how far adding it closes the gap. "
                     "'furuta gap validate' checks the diagnosis on simulated runs whose "

@@ -6,12 +6,13 @@ import argparse
 from furuta_sim.linear import METHODS, DiscretisationError, discretise, linearise
 from furuta_sim.plant_params import pendulum_from_values
 
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit, matrix_text
 from furuta_bringup.plant_config import plant_values
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("model", help="linear model (eq. 3) and its discretisation")
+    parser = sub.add_parser("model", help=SUMMARIES["model"])
     parser.add_argument("--params", action="append", default=[], metavar="FILE",
                         help="plant parameter YAML (ros__parameters of furuta_sim)")
     parser.add_argument("--h", type=float, default=None, metavar="S",

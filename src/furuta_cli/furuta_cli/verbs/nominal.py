@@ -14,13 +14,14 @@ from pathlib import Path
 
 from furuta_sim.nominal import NominalError, load_rig, nominal, nominal_yaml
 
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit
 from furuta_cli.checks import writable_file
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser(
-        "nominal", help="a nominal furuta_sim parameter file from a rig's physical description",
+        "nominal", help=SUMMARIES["nominal"],
         description="Read a rig's physical description (YAML: pendulum, arm, motor, friction, "
                     "encoders, sample period; SI unless a key names its unit) and write the "
                     "nominal furuta_sim parameter file for `furuta run --params` and "

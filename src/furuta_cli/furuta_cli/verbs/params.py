@@ -6,11 +6,12 @@ from pathlib import Path
 
 from furuta_bringup.tables import TABLES, defaults_yaml, parameters_markdown
 from furuta_cli.checks import writable_dir, writable_file
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("params", help="list parameters; write or check params/*.yaml")
+    parser = sub.add_parser("params", help=SUMMARIES["params"])
     parser.add_argument("--write", metavar="DIR", help="write <node>.yaml defaults into DIR")
     parser.add_argument("--check", metavar="DIR",
                         help="fail if DIR's <node>.yaml differ from the tables")

@@ -7,12 +7,13 @@ from pathlib import Path
 from furuta_analysis.analyze import analyze_bag, signals_from_bag
 from furuta_bag.bagfile import BagError, read_bag
 from furuta_cli.checks import reason, writable_file
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit
 from furuta_analysis.run_report import write_report
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("report", help="HTML report with the seed's plots")
+    parser = sub.add_parser("report", help=SUMMARIES["report"])
     parser.add_argument("bag", metavar="BAG")
     parser.add_argument("--out", metavar="FILE", help="default: BAG.html beside the bag")
     parser.set_defaults(run=run)

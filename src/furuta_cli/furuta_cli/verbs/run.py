@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 
+from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import emit
 from furuta_bringup.runner import RunOptions, run_graph
 from furuta_bringup.scenario import ScenarioError, load_scenario
@@ -19,7 +20,7 @@ from furuta_bag.bagfile import BagError
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("run", help="run the node graph on a scenario")
+    parser = sub.add_parser("run", help=SUMMARIES["run"])
     parser.add_argument("--scenario", required=True, metavar="NAME|FILE")
     parser.add_argument("--plant", choices=("sim", "driver"), default="sim",
                         help="sim: the simulated plant; driver: the hardware driver, on the "
