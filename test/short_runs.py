@@ -1,6 +1,6 @@
 """The ``balance`` scenario in two sizes, for the real-time graph runs.
 
-The built-in ``balance`` runs 40 s in real time; its first 15 s hold the same
+The built-in ``balance`` runs 40 s in real time; its first 11 s hold the same
 checks (the release at t = 0, the catch before 8 s, a balance phase after
 it), so the quick loop runs the cut copy and the full suite (``slow``) the
 whole 40 s.
@@ -13,7 +13,7 @@ import yaml
 from furuta_bringup.scenario import load_scenario
 
 BALANCE = "balance"
-QUICK_S = 15.0
+QUICK_S = 11.0
 #: ``@pytest.mark.parametrize("size", SIZES)``: quick in the quick loop, full marked slow.
 SIZES = ["quick", pytest.param("full", marks=pytest.mark.slow)]
 

@@ -336,7 +336,9 @@ def _robust_case(index, x0, factors, cfg):
     return True, f"caught at {ct:.2f} s, max |theta| {worst:.4f} rad"
 
 
-def test_offline_robustness_over_50_draws():
+@pytest.mark.parametrize("count", [pytest.param(10, id="quick"),
+                                   pytest.param(ROBUST_CASES, id="full", marks=pytest.mark.slow)])
+def test_offline_robustness_over_50_draws(count):
     # Issue requirement: >= 98 % of 50 draws near hanging, with l, M, J, Jp of
     # the plant each scaled by U(0.8, 1.2) (the controller keeps the nominal
     # model), seed-like friction and noise, caught within 10 s and held 10 s.
@@ -350,18 +352,20 @@ def test_offline_robustness_over_50_draws():
     # command, with swingup.gain 0.2 and a 20 rad arm limit: 29/50, the
     # failures arm-limit faults during the swing-up and catches with the arm
     # moving fast that the saturated LQR dropped.)
+    # quick: the first 10 of the same draws, every one caught and held.
     cfg = config()
-    results = [_robust_case(i, x0, f, cfg) for i, (x0, f) in enumerate(_robust_draws())]
+    draws = _robust_draws()[:count]
+    results = [_robust_case(i, x0, f, cfg) for i, (x0, f) in enumerate(draws)]
     passed = sum(ok for ok, _ in results)
-    print(f"\nrobustness: {passed}/{ROBUST_CASES} caught within 10 s and held")
+    print(f"\nrobustness: {passed}/{count} caught within 10 s and held")
     failures = [f"draw {i}: x0=({', '.join(f'{v:.3f}' for v in x0)}) "
                 f"scale=({', '.join(f'{k}={v:.3f}' for k, v in fac.items())}): {why}"
-                for i, ((x0, fac), (ok, why)) in enumerate(zip(_robust_draws(), results))
+                for i, ((x0, fac), (ok, why)) in enumerate(zip(draws, results))
                 if not ok]
     for line in failures:
         print(line)
-    assert passed >= 0.98 * ROBUST_CASES, (
-        f"only {passed}/{ROBUST_CASES} draws caught and held:\n" + "\n".join(failures))
+    assert passed >= 0.98 * count, (
+        f"only {passed}/{count} draws caught and held:\n" + "\n".join(failures))
 
 
 # --------------------------------------------------------------------------- integral action

@@ -6,9 +6,10 @@ the controller of ``furuta_control`` on the ``furuta_sim`` plant, and the
 recordings are diagnosed against the case's nominal plant. ``-s`` prints the
 confusion table and every reduction.
 
-Every test on the validation sweep runs in two sizes: ``quick`` (the quick
-loop, ``-m "not slow"``: none, four single effects and a pair, seeds 1-2)
-and ``full`` (``slow`` and ``validation``: every case on seeds
+Every test on the validation sweep runs in three sizes: ``quick`` (the quick
+loop, ``-m "not slow"``: none, two single effects and a pair on seed 1),
+``suite`` (``slow``, in CI: none, four single effects and a pair on seeds 1-2,
+for the cross-run checks) and ``full`` (``slow`` and ``validation``: every case on seeds
 1..``GAP_CORE_SEEDS``, default 5; left out of the default run and CI, run
 with ``scripts/test -m validation``). Each diagnosis (a case on a seed; the 5 ms
 runs; the damaged recordings) is made once, in ``GAP_CORE_WORKERS``
@@ -57,9 +58,11 @@ MIN_SIGMA = Options().min_sigma
 FAST_CASES = (NONE, "coulomb_arm", "input_delay")
 DAMAGED_CASES = ("coulomb_arm", "input_delay", "viscous_arm+input_delay", NONE)
 DAMAGE_SEED = 3
-#: The quick sweep's cases (every damaged case and open-loop case among them).
-QUICK_EFFECTS = (NONE, "coulomb_arm", "input_delay", "viscous_arm", "spring_arm",
+#: The suite sweep's cases (every damaged case and open-loop case among them), and the
+#: quick loop's (none, a friction, a delay and their pair with a viscosity).
+SUITE_EFFECTS = (NONE, "coulomb_arm", "input_delay", "viscous_arm", "spring_arm",
                  "viscous_arm+input_delay")
+QUICK_EFFECTS = (NONE, "coulomb_arm", "input_delay", "viscous_arm+input_delay")
 
 
 # ---------------------------------------------------------------- helpers
@@ -146,9 +149,10 @@ def _diagnose_all(jobs: list) -> dict:
 
 
 # --------------------------------------------------------------- fixtures
-#: The two sizes of the sweep: (effects, seeds). ``quick`` holds the cases
-#: the damaged, open-loop and error tests need, on two seeds.
-SIZES = {"quick": (QUICK_EFFECTS, SEEDS[:2]), "full": ((*PAIR_NAMES, *SINGLES), SEEDS)}
+#: The three sizes of the sweep: (effects, seeds). ``quick`` holds the cases
+#: the damaged, open-loop and error tests need, on one seed; ``suite`` the same on two.
+SIZES = {"quick": (QUICK_EFFECTS, SEEDS[:1]), "suite": (SUITE_EFFECTS, SEEDS[:2]),
+         "full": ((*PAIR_NAMES, *SINGLES), SEEDS)}
 _rows: dict = {}
 
 
@@ -163,9 +167,11 @@ def sweep_of(size: str) -> dict:
 
 
 def sized(effects) -> list:
-    """``(size, effect)`` parameters: the quick sweep's effects among ``effects``, then every
-    one of them in the full (slow) sweep."""
-    quick = [pytest.param("quick", e, id=f"quick-{e}") for e in effects if e in QUICK_EFFECTS]
+    """``(size, effect)`` parameters: the quick sweep's effects among ``effects`` in the quick
+    and the suite (slow) sweep, then every one of them in the full (validation) sweep."""
+    quick = [pytest.param(size, e, id=f"{size}-{e}", marks=marks)
+             for size, marks in (("quick", ()), ("suite", pytest.mark.slow))
+             for e in effects if e in SIZES[size][0]]
     return quick + [pytest.param("full", e, id=f"full-{e}", marks=FULL_MARKS)
                     for e in effects]
 
@@ -180,7 +186,8 @@ def diagnosed() -> dict:
 
 
 @pytest.fixture(scope="module", params=[
-    pytest.param("quick", id="quick"), pytest.param("full", id="full", marks=FULL_MARKS)])
+    pytest.param("quick", id="quick"), pytest.param("suite", id="suite", marks=pytest.mark.slow),
+    pytest.param("full", id="full", marks=FULL_MARKS)])
 def size(request) -> str:
     return request.param
 
@@ -473,7 +480,8 @@ def test_fitted_parameters_are_close_to_the_truth(size, effect):
 
 
 # ------------------------------------------------ 6. cross-run
-@pytest.mark.parametrize("size, effect", sized([e for e in (*SINGLES, *PAIR_NAMES) if e != NONE]))
+@pytest.mark.parametrize("size, effect", [    # two seeds at least: not the quick size
+    p for p in sized([e for e in (*SINGLES, *PAIR_NAMES) if e != NONE]) if p.values[0] != "quick"])
 def test_model_of_one_run_removes_the_gap_of_the_next(size, effect):
     """The augmented plant found on seed s removes >= 70 % of the gap of seed s + 1's run."""
     sweep, seeds = sweep_of(size), SIZES[size][1]

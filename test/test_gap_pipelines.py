@@ -8,8 +8,9 @@ Gaussian noise on every state (the old validation), encoders with the
 device's filtered difference, encoders with a tracking-loop estimator
 (lagged), and encoder angles only.
 
-Seed 1 here, in two sizes: ``quick`` (the quick loop) holds none and four
-single effects, ``full`` (``slow``) every case and pair. Each case's four
+Seed 1 here, in three sizes: ``quick`` (the quick loop) holds none and
+coulomb_arm, ``suite`` (``slow``) none and four single effects, ``full``
+(``slow``) every case and pair. Each case's four
 pipelines are kept per revision of the code (:mod:`result_cache`), so the
 full matrix reuses the quick one's. The offline command ``furuta gap
 validate --offline --seeds 3`` runs the matrix on three seeds; its figures
@@ -23,7 +24,8 @@ from furuta_gap.sensor_pipelines import KINDS
 from result_cache import cached
 
 SEEDS = (1,)
-QUICK_CASES = (NONE, "coulomb_arm", "input_limit", "input_delay", "viscous_arm")
+SIZES = {"quick": (NONE, "coulomb_arm"),
+         "suite": (NONE, "coulomb_arm", "input_limit", "input_delay", "viscous_arm")}
 
 
 def _rows(effect: str) -> list:
@@ -33,8 +35,8 @@ def _rows(effect: str) -> list:
 
 
 def _matrix(size: str) -> dict:
-    effects = (QUICK_CASES if size == "quick" else
-               tuple(dict.fromkeys(c.effect for c in family_cases("cases", pairs=True))))
+    effects = SIZES.get(size) or tuple(dict.fromkeys(
+        c.effect for c in family_cases("cases", pairs=True)))
     rows = [row for e in effects for row in _rows(e)]
     result = summarise_by_pipeline(rows, KINDS)
     print()
@@ -47,7 +49,8 @@ def _matrix(size: str) -> dict:
 
 
 @pytest.fixture(scope="module", params=[
-    pytest.param("quick", id="quick"), pytest.param("full", id="full", marks=pytest.mark.slow)])
+    pytest.param("quick", id="quick"), pytest.param("suite", id="suite", marks=pytest.mark.slow),
+    pytest.param("full", id="full", marks=pytest.mark.slow)])
 def matrix(request):
     return _matrix(request.param)
 
@@ -63,7 +66,7 @@ def test_every_case_runs_through_every_pipeline(matrix):
     seen = {(c["effect"], c["pipeline"]) for c in matrix["cases"]}
     effects = {c["effect"] for c in matrix["cases"]}
     assert seen == {(e, p) for e in effects for p in KINDS}
-    assert {"none", "input_limit", "coulomb_arm"} <= effects
+    assert {"none", "coulomb_arm"} <= effects
 
 
 @pytest.mark.timeout(1800)

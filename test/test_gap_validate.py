@@ -1,12 +1,12 @@
 """``furuta gap validate``: the diagnosis on graph-recorded runs whose effect it is not told.
 
 One validation (the ``gap`` scenario on the node graph, recorded as bags)
-feeds every test here, in two sizes: ``quick`` (the quick loop) runs none,
-coulomb_arm and the pair viscous_arm+input_delay on seeds 1-2, about a
-minute; ``full`` (``slow`` and ``validation``: left out of the default run
-and CI, ``scripts/test -m validation``) every effect the library withholds,
-none and the three pairs on seeds 1-3, about 16 minutes on this 2-core
-machine.
+feeds every test here, in three sizes: ``quick`` (the quick loop) runs
+coulomb_arm on seeds 1-2; ``suite`` (``slow``, in CI) none, coulomb_arm and
+the pair viscous_arm+input_delay on seeds 1-2, about two minutes; ``full``
+(``slow`` and ``validation``: left out of the default run and CI,
+``scripts/test -m validation``) every effect the library withholds, none
+and the three pairs on seeds 1-3, about 16 minutes on this 2-core machine.
 Graph runs are not cached. The ``rigid_body`` family (the nominal's own
 inertias) is validated offline: ``furuta gap validate --offline --family
 nominal``.
@@ -20,12 +20,14 @@ import pytest
 from furuta_gap.cases import EFFECT_VALUES, PAIRS
 
 pytestmark = pytest.mark.graph
-QUICK = {"effects": ("none", "coulomb_arm", "viscous_arm+input_delay"), "seeds": 2}
+QUICK = {"effects": ("coulomb_arm",), "seeds": 2}
+SUITE = {"effects": ("none", "coulomb_arm", "viscous_arm+input_delay"), "seeds": 2}
 FULL = {"effects": tuple(EFFECT_VALUES) + tuple(f"{a}+{b}" for a, b in PAIRS), "seeds": 3}
 
 
 @pytest.fixture(scope="module", params=[
     pytest.param(QUICK, id="quick"),
+    pytest.param(SUITE, id="suite", marks=pytest.mark.slow),
     pytest.param(FULL, id="full", marks=[pytest.mark.slow, pytest.mark.validation])])
 def validation(request, tmp_path_factory):
     from conftest import next_domain
@@ -35,7 +37,7 @@ def validation(request, tmp_path_factory):
     env = dict(ros_environment(next_domain()))
     argv = [sys.executable, "-m", "furuta_cli.cli", "gap", "validate",
             "--seeds", str(size["seeds"]), "--work", str(work), "--json"]
-    if size is QUICK:
+    if size is not FULL:
         argv += ["--effects", ",".join(size["effects"])]
     out = subprocess.run(argv, capture_output=True, text=True, timeout=2700, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -79,8 +81,9 @@ def test_single_effects_get_the_right_verdict_in_at_least_90_percent(validation)
     for effect, line in validation["confusion"].items():
         if "+" not in effect:
             assert line.get(effect, 0) >= seeds - 1, (effect, line)
-    nominal = [c for c in singles if c["effect"] == "none"]
-    assert [c["verdict"] for c in nominal] == ["none"] * seeds
+    if "none" in validation["size"]["effects"]:
+        nominal = [c for c in singles if c["effect"] == "none"]
+        assert [c["verdict"] for c in nominal] == ["none"] * seeds
 
 
 @pytest.mark.timeout(2700)
@@ -106,5 +109,7 @@ def test_the_model_found_on_one_run_shrinks_the_gap_on_another(validation):
 def test_pairs_are_found_as_pairs(validation):
     """Where one effect does not explain the gap, the pair is named in most runs."""
     pairs = [c for c in validation["cases"] if "+" in c["effect"]]
+    if not pairs:
+        pytest.skip("this size holds no pair")
     right = sum(c["verdict"] == c["effect"] for c in pairs)
     assert right >= 0.75 * len(pairs), [(c["effect"], c["verdict"]) for c in pairs]

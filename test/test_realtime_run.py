@@ -16,7 +16,7 @@ pytestmark = pytest.mark.graph
 def test_a_realtime_run_holds_the_plant_until_the_scenario_starts(size, ros_domain, tmp_path):
     """The plant stands silent at rest while the graph connects: the first recorded
     state is the hanging pendulum just after t = 0, and the swing-up is timed from there
-    (quick: the first 15 s of ``balance``; full: all 40 s)."""
+    (quick: the first 11 s of ``balance``; full: all 40 s)."""
     from furuta_common.processes import ros_environment
     from furuta_analysis.analyze import signals_from_bag
     from furuta_bag.bagfile import read_bag
