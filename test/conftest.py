@@ -71,3 +71,35 @@ def node_argv(module: str, params: list = (), ros_args: list = ()) -> list:
     for r in ros_args:
         argv += ["-p", r]
     return argv
+
+
+def _shared_fixtures(item) -> set[str]:
+    """The fixtures ``item`` shares with other tests of its module (module scope or wider,
+    defined in that module): what its first user pays for."""
+    module = item.nodeid.split("::")[0]
+    info = getattr(item, "_fixtureinfo", None)
+    out = set()
+    for name, defs in (info.name2fixturedefs.items() if info else ()):
+        if defs[-1].scope != "function" and defs[-1].baseid == module:
+            out.add(f"{module}::{name}")
+    return out
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Mark ``slow`` what the quick loop leaves to the full suite (test/quick_loop.py): run
+    before ``-m`` deselects, so ``-m "not slow"`` sees it. A test over the budget takes
+    along every test that shares a module fixture with it (the fixture's cost would
+    otherwise fall on the next one)."""
+    from quick_loop import load, over_budget
+    budget, durations = load()
+    kept = {item.nodeid: item.get_closest_marker("quick") is not None for item in items}
+    over = {item.nodeid for item in items if item.get_closest_marker("slow") is None
+            and over_budget(item.nodeid, kept[item.nodeid], budget, durations)}
+    costly = {f for item in items if item.nodeid in over for f in _shared_fixtures(item)}
+    for item in items:
+        if item.get_closest_marker("slow") is not None or kept[item.nodeid] \
+                or "[quick" in item.nodeid:
+            continue
+        if item.nodeid in over or _shared_fixtures(item) & costly:
+            item.add_marker(pytest.mark.slow)

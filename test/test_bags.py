@@ -118,6 +118,7 @@ def assert_one_line_error(out, bag):
 
 
 # ------------------------------------------------------------------- 1. record
+@pytest.mark.quick      # the quick loop's one recorder node on the graph
 def test_recorded_bag_is_read_by_rosbags_and_mcap_with_the_published_counts(graph, tmp_path):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray

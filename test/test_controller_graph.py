@@ -129,6 +129,7 @@ def furuta(*args, env=None):
                           capture_output=True, text=True, timeout=300, env=env)
 
 
+@pytest.mark.quick      # the quick loop's one lockstep `furuta run` with its bag and report
 def test_furuta_run_step_scenario_reports_contract_keys(isolated_env, tmp_path):
     import os
     out = furuta("run", "--scenario", "step", "--json", "--bag", str(tmp_path / "r"),

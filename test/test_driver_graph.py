@@ -345,6 +345,7 @@ def test_the_emergency_stop_latches_zero_until_reset(graph, tmp_path):
 
 
 # --------------------------------------------------------------------- 8
+@pytest.mark.quick      # the quick loop's driver on the graph: a NaN never reaches the motor
 def test_a_nan_command_gives_zero(graph, tmp_path):
     """Commands data = [nan, nan] at 100 Hz: u_sent 0, reason 4, the device applies 0."""
     rig = Rig(graph, tmp_path)

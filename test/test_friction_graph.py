@@ -1,8 +1,9 @@
 """The seed's friction experiments on the graph: seed-like plant, lockstep, five seeds.
 
 Each scenario runs once per seed (module-scoped, on first use), through the
-same runner as ``furuta run``, on a ROS domain of its own. Seed 1 is the
-quick loop's; seeds 2-5 are marked ``slow``.
+same runner as ``furuta run``, on a ROS domain of its own. Every seed is
+left to the full suite (seed 1 alone takes three minutes of lockstep runs
+here); the quick loop checks the same parts in QUICK_COUNTERPARTS.
 """
 import os
 
@@ -16,10 +17,13 @@ from furuta_bringup.scenario import load_scenario, parse_scenario
 from furuta_analysis.summary import summarise
 from furuta_sim.effects import SEED_NOISE_SIGMA
 
-pytestmark = pytest.mark.graph
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+#: The quick loop's checks of the same parts: the estimator node on the graph, the limit
+#: cycle and the RLS offline (test_quick_loop.py holds every slow file to naming them).
+QUICK_COUNTERPARTS = ("test/test_estimator_node.py", "test/test_seed_like_plant.py",
+                      "test/test_rls.py")
 SEEDS = (1, 2, 3, 4, 5)
-#: Seed 1 in the quick loop, the others in the full suite only.
-SEED_PARAMS = [SEEDS[0]] + [pytest.param(s, marks=pytest.mark.slow) for s in SEEDS[1:]]
+SEED_PARAMS = list(SEEDS)
 FRICTIONLESS = [f"furuta_sim.arm_friction.{name}=0.0"
                 for name in ("coulomb", "viscous", "offset", "stiction")]
 SIGMA_PHI = SEED_NOISE_SIGMA[2]

@@ -33,6 +33,10 @@ import pytest
 from bag_writer import write_contract_bag
 from furuta_gap.data import DELAY_HISTORY
 
+#: Every test here is left to the full suite (the foreign bags' diagnoses take half a
+#: minute); the quick loop's checks of the same parts (test_quick_loop.py):
+QUICK_COUNTERPARTS = ("test/test_gap_pipelines.py", "test/test_gap_block.py")
+pytestmark = pytest.mark.slow
 CMD = "/furuta/command"
 #: 200 Hz: a foreign rig sampling twice as fast as the project's plant.
 H_FAST = 0.005

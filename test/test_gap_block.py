@@ -160,6 +160,7 @@ def test_blocks_of_too_few_samples_are_refused_with_the_shortest_that_is_taken(s
 
 
 # ------------------------------------------------------------ the command
+@pytest.mark.quick      # the quick loop's one `furuta gap BAG` from the command line
 def test_furuta_gap_block_on_a_short_bag(short_bag, tmp_path):
     """The refusal is one line naming --block S; ``--block S`` then diagnoses the bag."""
     refused = one_line_error(furuta("gap", short_bag, "--no-rerun", "--json",

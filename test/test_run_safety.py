@@ -89,6 +89,7 @@ def nodes_of(proc):
     return {pid: cmd for pid, cmd in kids.items() if "--ros-args" in cmd}
 
 
+@pytest.mark.quick      # the quick loop's one stop of a whole run by a signal
 def test_sigterm_stops_the_run_as_ctrl_c_does(tmp_path, run_env):
     from furuta_bag.bagfile import read_bag
     proc = start_run(tmp_path, run_env, "--scenario", "seed")

@@ -185,6 +185,7 @@ def _sim_commands(loop, t0, t1):
     return [s.data[SIM_COMMAND] for s in loop.sim.between(t0, t1)]
 
 
+@pytest.mark.quick      # the quick loop's safety run on the graph
 def test_the_plant_drops_answers_to_old_states_and_zeroes_a_silent_controller(graph):
     loop = Loop(graph, controller=False)
     pub = loop.client.publisher(Float64MultiArray, topics.COMMAND)

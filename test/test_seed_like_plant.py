@@ -37,7 +37,7 @@ def _balance(values, seconds=40.0, settle=10.0):
     return float(np.sqrt(np.mean((phi - phi.mean()) ** 2))), float(np.ptp(phi))
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("seed", [pytest.param(1, marks=pytest.mark.quick), 2, 3])
 def test_lqr_alone_shows_a_friction_limit_cycle(seed):
     rms, p2p = _balance(_values(seed=seed))
     frictionless = _values(seed=seed, **{"arm_friction.coulomb": 0.0,
