@@ -45,6 +45,7 @@ def _matrix(size: str) -> dict:
               f"held-out {c['heldout_reduction']:.3f}  other run "
               f"{c.get('cross_run_reduction', float('nan')):.3f}  residual {c['velocity']}")
     print("accuracy", result["top1_accuracy"], result["by_pipeline"])
+    result["size"] = size
     return result
 
 
@@ -66,7 +67,8 @@ def test_every_case_runs_through_every_pipeline(matrix):
     seen = {(c["effect"], c["pipeline"]) for c in matrix["cases"]}
     effects = {c["effect"] for c in matrix["cases"]}
     assert seen == {(e, p) for e in effects for p in KINDS}
-    assert {"none", "coulomb_arm"} <= effects
+    # full: every case, so the suite's among them
+    assert set(SIZES["quick" if matrix["size"] == "quick" else "suite"]) <= effects
 
 
 @pytest.mark.timeout(1800)

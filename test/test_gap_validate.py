@@ -3,7 +3,8 @@
 One validation (the ``gap`` scenario on the node graph, recorded as bags)
 feeds every test here, in three sizes: ``quick`` (the quick loop) runs
 coulomb_arm on seeds 1-2; ``suite`` (``slow``, in CI) none, coulomb_arm and
-the pair viscous_arm+input_delay on seeds 1-2, about two minutes; ``full``
+the pair viscous_arm+input_delay on seeds 1-2 (it runs none and the pair:
+coulomb_arm's runs are the quick size's, from the same session); ``full``
 (``slow`` and ``validation``: left out of the default run and CI,
 ``scripts/test -m validation``) every effect the library withholds, none
 and the three pairs on seeds 1-3, about 16 minutes on this 2-core machine.
@@ -25,31 +26,50 @@ SUITE = {"effects": ("none", "coulomb_arm", "viscous_arm+input_delay"), "seeds":
 FULL = {"effects": tuple(EFFECT_VALUES) + tuple(f"{a}+{b}" for a, b in PAIRS), "seeds": 3}
 
 
+#: The cases validated on the graph in this session, by (effect, seeds): a larger size
+#: runs only what a smaller one has not (the suite reuses the quick size's coulomb_arm).
+_validated: dict[tuple[str, int], list[dict]] = {}
+
+
+def _run_validate(effects: tuple, seeds: int, everything: bool, work) -> dict:
+    """``furuta gap validate`` on the graph for ``effects`` (``everything``: no --effects)."""
+    from conftest import next_domain
+    from furuta_common.processes import ros_environment
+    env = dict(ros_environment(next_domain()))
+    argv = [sys.executable, "-m", "furuta_cli.cli", "gap", "validate",
+            "--seeds", str(seeds), "--work", str(work), "--json"]
+    if not everything:
+        argv += ["--effects", ",".join(effects)]
+    out = subprocess.run(argv, capture_output=True, text=True, timeout=2700, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout)
+
+
 @pytest.fixture(scope="module", params=[
     pytest.param(QUICK, id="quick"),
     pytest.param(SUITE, id="suite", marks=pytest.mark.slow),
     pytest.param(FULL, id="full", marks=[pytest.mark.slow, pytest.mark.validation])])
 def validation(request, tmp_path_factory):
-    from conftest import next_domain
-    from furuta_common.processes import ros_environment
+    from furuta_bringup.gap_validate import summarise
     size = request.param
-    work = tmp_path_factory.mktemp("gap_validate")
-    env = dict(ros_environment(next_domain()))
-    argv = [sys.executable, "-m", "furuta_cli.cli", "gap", "validate",
-            "--seeds", str(size["seeds"]), "--work", str(work), "--json"]
-    if size is not FULL:
-        argv += ["--effects", ",".join(size["effects"])]
-    out = subprocess.run(argv, capture_output=True, text=True, timeout=2700, env=env)
-    assert out.returncode == 0, out.stderr[-3000:]
-    result = json.loads(out.stdout)
+    missing = tuple(e for e in size["effects"] if (e, size["seeds"]) not in _validated)
+    result = {}
+    if missing:
+        result = _run_validate(missing, size["seeds"], missing == FULL["effects"],
+                               tmp_path_factory.mktemp("gap_validate"))
+        for effect in missing:
+            _validated[(effect, size["seeds"])] = [c for c in result["cases"]
+                                                   if c["effect"] == effect]
+    cases = [c for e in size["effects"] for c in _validated[(e, size["seeds"])]]
     print()
-    for c in result["cases"]:
+    for c in cases:
         print(f"{c['effect']:<38} seed {c['seed']}  {c['verdict']:<38} "
               f"held-out {c['heldout_reduction']:.3f}  other run "
               f"{c.get('cross_run_reduction', float('nan')):.3f}")
-    print("top1_accuracy", result["top1_accuracy"])
-    result["size"] = size
-    return result
+    summary = summarise(cases)
+    print("top1_accuracy", summary["top1_accuracy"])
+    # The command's own JSON (of the cases this size ran) for the contract's keys.
+    return {**summary, "cases": cases, "size": size, "command_json": result}
 
 
 def _singles(result):
@@ -62,7 +82,11 @@ def test_every_case_asked_for_is_validated_on_every_seed(validation):
     the pairs) at every seed (full: 1-3)."""
     cases = validation["cases"]
     size = validation["size"]
-    assert set(validation) >= {"cases", "top1_accuracy"}
+    command = validation["command_json"]
+    if command:
+        assert set(command) >= {"cases", "top1_accuracy"}
+        assert command["top1_accuracy"] == pytest.approx(
+            sum(c["correct"] for c in command["cases"]) / len(command["cases"]))
     for c in cases:
         assert set(c) >= {"effect", "seed", "verdict", "heldout_reduction"}
     seen = {(c["effect"], c["seed"]) for c in cases}
