@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 from typing import Callable, Optional, Sequence
@@ -171,8 +172,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = parser.parse_args(argv)
     args.json = as_json
     args.discovery = discovery
-    name = " ".join(["furuta", args.verb] + ([args.bag_verb] if getattr(args, "bag_verb", None)
-                                              else []))
+    sub_verb = getattr(args, "bag_verb", None) or getattr(args, "sub_verb", None)
+    name = " ".join(["furuta", args.verb] + ([sub_verb] if sub_verb else []))
     undo = _install_stop_signals()
     try:
         # Before any rclpy context: DDS reads the environment when one starts,
@@ -185,6 +186,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except KeyboardInterrupt:
         print(f"{name}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader closed stdout (furuta topic echo ... | head): it has what it wanted.
+        # Later writes, Python's own flush at exit among them, go nowhere.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except OSError as exc:
         # The last resort: a path a verb did not check beforehand.
         print(f"{name}: error: {_os_error(exc)}", file=sys.stderr)

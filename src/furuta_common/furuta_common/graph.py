@@ -7,10 +7,11 @@ single-threaded executor that is spun only inside its own methods.
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Mapping, Optional
+from typing import Any, Callable, Mapping, Optional, Sequence
 
 import rclpy
-from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.msg import (ParameterDescriptor, ParameterType, ParameterValue,
+                                SetParametersResult)
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -88,6 +89,28 @@ class GraphClient:
                 raise GraphError(f"timed out after {timeout_s} s waiting for {what or predicate}")
             self.executor.spin_once(timeout_sec=0.01)
 
+    def settle(self, min_s: float = 0.5, quiet_s: float = 1.0, max_s: float = 10.0) -> None:
+        """Spin until another node is seen (at most ``max_s``), at least ``min_s``, and
+        until the nodes and topics seen have not changed for ``quiet_s``: discovery of a
+        fresh process takes from a tenth of a second to seconds on a loaded machine."""
+        start = time.monotonic()
+        mine = (self.node.get_name(), self.node.get_namespace())
+
+        def others() -> bool:
+            return any(n != mine for n in self.node.get_node_names_and_namespaces())
+        while not others() and time.monotonic() - start < max_s:
+            self.spin_for(0.05)
+        seen, since = None, time.monotonic()
+        while time.monotonic() - start < max_s:
+            self.spin_for(0.05)
+            now = time.monotonic()
+            graph = (tuple(self.node.get_node_names_and_namespaces()),
+                     tuple((n, tuple(t)) for n, t in self.node.get_topic_names_and_types()))
+            if graph != seen:
+                seen, since = graph, now
+            elif now - start >= min_s and now - since >= quiet_s:
+                return
+
     # ------------------------------------------------------------------ topics
     def collect(self, msg_type: type, topic: str, qos: QoSProfile = CONTROL_QOS) -> list:
         """Subscribe to ``topic`` and return the list its messages are appended to."""
@@ -107,11 +130,11 @@ class GraphClient:
         self.wait_for(present, timeout_s, f"nodes {names}")
 
     # -------------------------------------------------------------- parameters
-    def _client(self, node: str) -> AsyncParameterClient:
+    def _client(self, node: str, timeout_s: float = 10.0) -> AsyncParameterClient:
         if node not in self._param_clients:
             self._param_clients[node] = AsyncParameterClient(self.node, node)
         client = self._param_clients[node]
-        if not client.wait_for_services(timeout_sec=10.0):
+        if not client.wait_for_services(timeout_sec=timeout_s):
             raise GraphError(f"parameter services of {node} are not available")
         return client
 
@@ -146,6 +169,51 @@ class GraphClient:
         response = self._wait_future(client.get_parameters(names), timeout_s,
                                      f"get_parameters on {node}")
         return {n: _python_value(v) for n, v in zip(names, response.values)}
+
+    def list_parameters(self, node: str, prefixes: Sequence[str] = (),
+                        timeout_s: float = 10.0) -> list[str]:
+        """The names of ``node``'s parameters (under ``prefixes`` if given), sorted."""
+        future = self._client(node, timeout_s).list_parameters(list(prefixes), 0)
+        response = self._wait_future(future, timeout_s, f"list_parameters on {node}")
+        return sorted(response.result.names)
+
+    def describe_parameters(self, node: str, names: Sequence[str],
+                            timeout_s: float = 10.0) -> list[ParameterDescriptor]:
+        """The descriptors of ``names`` on ``node`` (type, description, ranges, read-only).
+
+        Raises
+        ------
+        GraphError
+            If the node declares none of them (rclpy's service answers nothing).
+        """
+        future = self._client(node).describe_parameters(list(names))
+        response = self._wait_future(future, timeout_s, f"describe_parameters on {node}")
+        if len(response.descriptors) != len(names):
+            raise GraphError(f"{node} does not describe {', '.join(names)}")
+        return list(response.descriptors)
+
+    def parameter_values(self, node: str, names: Sequence[str],
+                         timeout_s: float = 10.0) -> list[ParameterValue]:
+        """The typed values of ``names`` on ``node`` (type NOT_SET: not declared)."""
+        future = self._client(node).get_parameters(list(names))
+        response = self._wait_future(future, timeout_s, f"get_parameters on {node}")
+        return list(response.values)
+
+    def set_each(self, node: str, params: Sequence[Parameter],
+                 timeout_s: float = 10.0) -> list[SetParametersResult]:
+        """Set ``params`` on ``node`` one by one (each accepted or refused on its own)."""
+        future = self._client(node).set_parameters(list(params))
+        response = self._wait_future(future, timeout_s, f"set_parameters on {node}")
+        return list(response.results)
+
+    def node_names(self, *, hidden: bool = False) -> list[str]:
+        """The fully qualified names of the nodes on the graph (``/ns/name``), sorted."""
+        names = set()
+        for name, namespace in self.node.get_node_names_and_namespaces():
+            if name.startswith("_") and not hidden:
+                continue
+            names.add(namespace.rstrip("/") + "/" + name)
+        return sorted(names)
 
     def call(self, srv_type: type, service: str, request: Any = None, timeout_s: float = 10.0):
         """Call a service and return its response."""

@@ -279,13 +279,14 @@ def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return flat
 
 
-def load_yaml_parameters(paths: Iterable[str], node: str) -> dict[str, Any]:
+def load_yaml_parameters(paths: Iterable[str], node: str, *,
+                         wildcard: bool = True) -> dict[str, Any]:
     """Parameters for ``node`` from ROS parameter files, later files winning.
 
-    Reads the ``ros__parameters`` of the node's own key and of ``/**``, as
-    ``--ros-args --params-file`` does, with ROS's typing of plain scalars
-    (``1e-06`` is a float; :mod:`furuta_common.yaml_numbers`). Values are not
-    checked here.
+    Reads the ``ros__parameters`` of the node's own key and of ``/**``
+    (unless ``wildcard`` is false), as ``--ros-args --params-file`` does, with
+    ROS's typing of plain scalars (``1e-06`` is a float;
+    :mod:`furuta_common.yaml_numbers`). Values are not checked here.
 
     Raises
     ------
@@ -301,7 +302,7 @@ def load_yaml_parameters(paths: Iterable[str], node: str) -> dict[str, Any]:
             raise ParamError(f"cannot read parameter file {path}: {exc}") from None
         if not isinstance(doc, Mapping):
             raise ParamError(f"{path} is not a ROS parameter file (no mapping at top)")
-        for key in ("/**", node, "/" + node):
+        for key in (("/**",) if wildcard else ()) + (node, "/" + node):
             section = doc.get(key)
             if isinstance(section, Mapping) and isinstance(
                     section.get("ros__parameters"), Mapping):

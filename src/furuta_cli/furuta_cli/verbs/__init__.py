@@ -17,5 +17,7 @@ SUMMARIES: dict[str, str] = {
     "report": "HTML report with the seed's plots",
     "bench": ("real-time loop latency and lockstep speed, each against a baseline measured "
               "in the same run"),
+    "param": "list, get, set, describe, dump or load a running node's parameters (ros2 param)",
+    "topic": "list, echo or hz the graph's topics (ros2 topic)",
     "demo": 'the seed scenario on the simulated plant, with bag, report and summary',
 }
