@@ -31,7 +31,8 @@ _furuta_uninstall_old() {
 
 _furuta_bootstrap() {
   local stamp="$FURUTA_VENV/.furuta-installed" want
-  want=$(cd "$FURUTA_ROOT" && cat requirements.lock src/*/setup.py src/*/setup.cfg | sha256sum)
+  want=$(cd "$FURUTA_ROOT" && cat requirements.lock web-assets.lock src/*/setup.py src/*/setup.cfg \
+         | sha256sum)
   if [ -x "$FURUTA_VENV/bin/python" ] && [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
     return 0
   fi
@@ -46,7 +47,10 @@ _furuta_bootstrap() {
            -r "$FURUTA_ROOT/requirements.lock" &&
          _furuta_uninstall_old &&
          "$FURUTA_VENV/bin/python" -m pip install --disable-pip-version-check \
-           --no-deps --no-build-isolation "${args[@]}"; } >"$log" 2>&1; then
+           --no-deps --no-build-isolation "${args[@]}" &&
+         # the dashboard's browser files: pinned npm tarballs, sha512-checked
+         "$FURUTA_VENV/bin/python" -m furuta_dashboard.assets install \
+           --lock "$FURUTA_ROOT/web-assets.lock"; } >"$log" 2>&1; then
     tail -n 30 "$log" >&2
     echo "error: installing the environment failed; full log in $log" >&2
     return 1

@@ -53,9 +53,10 @@ def test_defaults_files_are_generated_from_the_tables():
 
 
 def test_the_parameters_page_is_generated_from_the_tables(tmp_path):
-    from furuta_bringup.tables import TABLES, parameters_markdown
+    from furuta_bringup.tables import parameters_markdown
+    from furuta_cli.verbs.params import TABLES       # a run's nodes and the dashboard
     page = PARAMS.parent / "docs" / "parameters.md"
-    assert page.read_text() == parameters_markdown(), \
+    assert page.read_text() == parameters_markdown(TABLES), \
         "docs/parameters.md is stale: furuta params --doc docs/parameters.md"
     for node, table in TABLES.items():
         assert f"## {node}" in page.read_text()

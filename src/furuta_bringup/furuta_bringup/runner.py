@@ -410,12 +410,19 @@ def _start_recorder(group: ProcessGroup, options: RunOptions, values: dict,
             "sets": yaml.safe_dump(list(options.sets))}
     meta_file = options.run_dir / "bag_metadata.yaml"
     meta_file.write_text(yaml.safe_dump(meta, sort_keys=False))
+    group.start(RECORDER_NODE, recorder_argv(options.bag_path, record, meta_file,
+                                             use_sim_time=options.lockstep))
+
+
+def recorder_argv(bag_path: Path, record: list[str], meta_file: Path, *,
+                  use_sim_time: bool = False) -> list[str]:
+    """The recorder node's command line: ``record`` into ``bag_path``, with ``meta_file``."""
     argv = [sys.executable, "-m", _RECORDER_MODULE, "--ros-args",
-            "-p", f"bag_path:={options.bag_path}", "-p", f"topics:={','.join(record)}",
+            "-p", f"bag_path:={bag_path}", "-p", f"topics:={','.join(record)}",
             "-p", f"metadata_file:={meta_file}"]
-    if options.lockstep:
+    if use_sim_time:
         argv += ["-p", "use_sim_time:=true"]
-    group.start(RECORDER_NODE, argv)
+    return argv
 
 
 def _mark_scenario_start(options: RunOptions, now_ns: int) -> None:
@@ -427,6 +434,11 @@ def _mark_scenario_start(options: RunOptions, now_ns: int) -> None:
     meta_file = options.run_dir / "bag_metadata.yaml"
     if options.bag_path is None or not meta_file.exists():
         return
+    mark_scenario_start(meta_file, now_ns)
+
+
+def mark_scenario_start(meta_file: Path, now_ns: int) -> None:
+    """Store the scenario's t = 0 (``now_ns``, on the stamps' clock) in a bag's metadata file."""
     meta = yaml.safe_load(meta_file.read_text()) or {}
     meta["scenario_start_s"] = f"{now_ns * 1e-9:.9f}"
     tmp = meta_file.with_suffix(".tmp")

@@ -1,6 +1,8 @@
 """Every node's parameter table, by node name (the source of params/*.yaml)."""
 from __future__ import annotations
 
+from typing import Mapping
+
 from furuta_common.params import ParamTable
 from furuta_control.control_params import CONTROL_TABLE
 from furuta_driver.driver_params import DRIVER_TABLE
@@ -37,14 +39,14 @@ def _when(spec) -> str:
     return "inactive only" if spec.fixed_while_active else "live"
 
 
-def parameters_markdown() -> str:
+def parameters_markdown(tables: Mapping[str, ParamTable] = TABLES) -> str:
     """docs/parameters.md: every node's table as Markdown (``furuta params --doc``)."""
     lines = ["# The nodes' parameters", "",
              "Generated from each node's parameter table by `furuta params --doc "
              "docs/parameters.md`; do not edit (a test fails when it is stale). "
              "*when*: `live` through the parameter services (`ros2 param set`), `at start` "
              "only (read-only), `inactive only` while the driver is not active.", ""]
-    for node, table in TABLES.items():
+    for node, table in tables.items():
         lines += [f"## {node}", "", "| name | default | unit | range | when | description |",
                   "|---|---|---|---|---|---|"]
         for spec in table:

@@ -41,3 +41,11 @@ RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 
 #: Status and estimates: published for monitoring and the bag.
 STATUS_QOS = RECORD_QOS
+
+#: Watching a stream (a dashboard, a plot): best effort, the newest few. A
+#: reliable writer keeps what a reliable reader has not acknowledged and
+#: re-sends it; a slow watcher must never make the control loop's publishers
+#: do that work, and a lost sample on a plot is nothing.
+MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)

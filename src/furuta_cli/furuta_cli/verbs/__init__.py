@@ -19,5 +19,6 @@ SUMMARIES: dict[str, str] = {
               "in the same run"),
     "param": "list, get, set, describe, dump or load a running node's parameters (ros2 param)",
     "topic": "list, echo or hz the graph's topics (ros2 topic)",
+    "dashboard": "the operator page: live plots, parameters, recording, experiments",
     "demo": 'the seed scenario on the simulated plant, with bag, report and summary',
 }

@@ -4,10 +4,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from furuta_bringup.tables import TABLES, defaults_yaml, parameters_markdown
+from furuta_bringup.tables import TABLES as RUN_TABLES, defaults_yaml, parameters_markdown
+from furuta_dashboard.dashboard_params import DASHBOARD_TABLE
 from furuta_cli.checks import writable_dir, writable_file
 from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit
+
+#: Every node's table: a run's nodes, and the dashboard.
+TABLES = {**RUN_TABLES, DASHBOARD_TABLE.node: DASHBOARD_TABLE}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     if args.doc:
         writable_file(args.doc, "--doc")
         try:
-            Path(args.doc).write_text(parameters_markdown())
+            Path(args.doc).write_text(parameters_markdown(TABLES))
         except OSError as exc:
             raise CliError(f"--doc {args.doc}: cannot write: {exc.strerror or exc}") from None
     stale = []
