@@ -63,7 +63,7 @@ def test_the_parameters_page_is_generated_from_the_tables(tmp_path):
         assert all(f"| `{s.name}` |" in page.read_text() for s in table)
     out = subprocess.run([sys.executable, "-m", "furuta_cli.cli", "params", "--doc",
                           str(tmp_path / "p.md")], capture_output=True, text=True)
-    assert out.returncode == 0 and (tmp_path / "p.md").read_text() == parameters_markdown()
+    assert out.returncode == 0 and (tmp_path / "p.md").read_text() == parameters_markdown(TABLES)
 
 
 @pytest.mark.parametrize("name", ["furuta_sim.yaml", "seed_like_plant.yaml"])
