@@ -182,6 +182,7 @@ class Operations:
         state = self.scenario
         client = GraphClient("_furuta_dashboard_player")
         name = "scenario_recorder"
+        outcome, message = "failed", ""
         try:
             meta = start_recorder(self.group, client, bag, nodes, scenario=scenario, name=name)
 
@@ -189,12 +190,14 @@ class Operations:
                 state["t"] = min(t, scenario.duration_s)
             finished = play_live(client, scenario, nodes, meta_file=meta, progress=progress,
                                  cancel=self._cancel)
-            state["state"] = "done" if finished else "cancelled"
+            outcome = "done" if finished else "cancelled"
         except (GraphError, RunError) as exc:
-            state["state"], state["message"] = "failed", str(exc)
+            message = str(exc)
         finally:
+            # Done only once the bag is merged and closed: the page reads it then.
             self.group.stop(names=[name], grace_s=30.0)
             client.close()
+            state["message"], state["state"] = message, outcome
 
     # ------------------------------------------------------------------ runs
     def runs(self) -> list[dict]:

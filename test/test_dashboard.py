@@ -1,0 +1,212 @@
+"""``furuta dashboard`` in a real headless browser (Debian's chromium, driven by Playwright).
+
+One dashboard with its simulated graph serves every test of the module, on
+a ROS domain of its own; the tests drive the page as a user would (fill,
+click, wait for what the page says) and check the result where it lands:
+the node's parameter read back through its service, the bag on disk.
+"""
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import next_domain
+from furuta_common.processes import ros_environment
+
+pytestmark = pytest.mark.graph
+CHROMIUM = "/usr/bin/chromium"
+
+
+def _chromium() -> str:
+    """Debian's chromium, installed here when missing (the test set-up's one system package)."""
+    found = shutil.which("chromium") or (CHROMIUM if os.path.exists(CHROMIUM) else None)
+    if found:
+        return found
+    out = subprocess.run(["apt-get", "install", "-y", "-q", "chromium"], capture_output=True,
+                         text=True, timeout=900, env={**os.environ,
+                                                      "DEBIAN_FRONTEND": "noninteractive"})
+    if out.returncode != 0:
+        subprocess.run(["apt-get", "update", "-q"], capture_output=True, timeout=600)
+        out = subprocess.run(["apt-get", "install", "-y", "-q", "chromium"],
+                             capture_output=True, text=True, timeout=900)
+    assert out.returncode == 0, f"installing chromium failed: {out.stderr[-2000:]}"
+    return shutil.which("chromium") or CHROMIUM
+
+
+@pytest.fixture(scope="module")
+def dashboard(tmp_path_factory):
+    """(url, domain, runs folder) of a running ``furuta dashboard``; stopped with SIGINT after."""
+    domain = next_domain()
+    runs = tmp_path_factory.mktemp("dashboard") / "runs"
+    proc = subprocess.Popen([sys.executable, "-m", "furuta_cli.cli", "--json", "dashboard",
+                             "--port", "0", "--runs", str(runs)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=ros_environment(domain),
+                            start_new_session=True)
+    try:
+        line = proc.stdout.readline()
+        assert line, f"furuta dashboard printed nothing: {proc.stderr.read()[-3000:]}"
+        url = json.loads(line)["url"]
+        yield url, domain, runs
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            code = proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            code = proc.wait()
+        left = subprocess.run(["pgrep", "-s", str(proc.pid)], capture_output=True, text=True)
+        assert not left.stdout.strip(), f"processes left behind: {left.stdout}"
+        assert code == 130, f"furuta dashboard exited {code}: {proc.stderr.read()[-2000:]}"
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+    executable = _chromium()
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=executable, args=["--no-sandbox"])
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+@pytest.fixture
+def page(browser, dashboard):
+    url, _, _ = dashboard
+    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url)
+    page.wait_for_function("document.getElementById('connection').textContent === 'connected'",
+                           timeout=20000)
+    yield page
+    page.close()
+    assert not errors, f"the page raised: {errors}"
+
+
+def node_value(domain, node, name):
+    from furuta_common.graph import GraphClient
+    with GraphClient("test_dashboard_probe", domain_id=domain) as client:
+        client.wait_for_nodes([node], timeout_s=20.0)
+        return client.get_parameters(node, [name])[name]
+
+
+def panel(page, node, group):
+    selector = f"#panel-{node} fieldset[data-group='{group}']"
+    try:
+        page.wait_for_selector(selector, timeout=30000, state="attached")
+    except Exception:
+        raise AssertionError(f"no {selector}; the panels say: "
+                             f"{page.text_content('#panels')[:500]!r}") from None
+    return selector
+
+
+def apply_and_wait(page, selector):
+    page.locator(f"{selector} button.apply").click()
+    page.wait_for_function(
+        f"!['', 'setting…'].includes(document.querySelector(\"{selector} .reason\").textContent)",
+        timeout=40000)
+    return page.text_content(f"{selector} .reason")
+
+
+@pytest.mark.quick      # the quick loop's one dashboard in a browser
+def test_the_page_loads_and_its_plots_move(page, browser, dashboard):
+    page.wait_for_function("window.dashboard.data.state.t.length > 10", timeout=30000)
+    first = page.evaluate("window.dashboard.data.state.t.slice(-1)[0]")
+    page.wait_for_timeout(1500)
+    second = page.evaluate("window.dashboard.data.state.t.slice(-1)[0]")
+    assert second > first + 0.5                 # the state kept coming: the plot moves
+    # a page opened now gets the whole window at once, not only what follows
+    late = browser.new_page()
+    try:
+        late.goto(dashboard[0])
+        late.wait_for_function("document.getElementById('connection').textContent "
+                               "=== 'connected'", timeout=20000)
+        assert late.evaluate("window.dashboard.data.state.t.length") > 50
+    finally:
+        late.close()
+    for name in ("control", "estimate"):
+        page.wait_for_function(f"window.dashboard.data.{name}.t.length > 10", timeout=20000)
+    assert page.text_content("#mode").startswith("mode: ")
+    # panels from the nodes' own descriptors
+    for node in ("furuta_sim", "furuta_controller", "furuta_friction"):
+        panel(page, node, "general" if node == "furuta_friction" else "lqr"
+              if node == "furuta_controller" else "model")
+    read_only = page.locator("#panel-furuta_sim input[data-name='model.l']")
+    assert read_only.is_disabled()
+    assert "Pendulum length" in read_only.get_attribute("title")
+
+
+def test_a_change_from_the_page_reaches_the_node_q_and_r_together(page, dashboard):
+    _, domain, _ = dashboard
+    lqr = panel(page, "furuta_controller", "lqr")
+    q = [20.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 2.0, 0, 0, 0, 0, 1.0]
+    page.locator(f"{lqr} input[data-name='lqr.Q']").fill(json.dumps(q))
+    page.locator(f"{lqr} input[data-name='lqr.R']").fill("2.5")
+    assert apply_and_wait(page, lqr) == "accepted"
+    assert node_value(domain, "furuta_controller", "lqr.R") == 2.5
+    assert node_value(domain, "furuta_controller", "lqr.Q") == q
+
+
+def test_a_refused_change_shows_the_nodes_reason_and_changes_nothing(page, dashboard):
+    _, domain, _ = dashboard
+    before = node_value(domain, "furuta_controller", "lqr.R")
+    lqr = panel(page, "furuta_controller", "lqr")
+    page.locator(f"{lqr} input[data-name='lqr.R']").fill("-1")
+    reason = apply_and_wait(page, lqr)
+    assert reason.startswith("refused: ") and "out of range" in reason
+    assert node_value(domain, "furuta_controller", "lqr.R") == before
+
+
+def test_recording_start_and_stop_give_a_bag_listed_as_a_run(page, dashboard):
+    from furuta_bag.bagfile import bag_info
+    _, _, runs = dashboard
+    page.fill("#bag-name", "from-the-page")
+    page.click("#record-start")
+    page.wait_for_function("document.getElementById('record-status').textContent"
+                           ".startsWith('recording into')", timeout=40000)
+    assert page.is_disabled("#record-start") and page.is_disabled("[data-scenario=step]")
+    page.wait_for_timeout(2000)
+    page.click("#record-stop")
+    page.wait_for_function("document.getElementById('record-status').textContent"
+                           ".startsWith('saved')", timeout=60000)
+    info = bag_info(runs / "from-the-page")
+    counts = {name: t["count"] for name, t in info["topics"].items()}
+    assert counts["/furuta/joint_states"] > 100          # 2 s at 100 Hz, and some
+    page.wait_for_selector("#runs-list tr[data-run='from-the-page']", timeout=20000)
+    # the same name again is refused with the reason, and nothing is overwritten
+    page.fill("#bag-name", "from-the-page")
+    page.click("#record-start")
+    page.wait_for_function("document.getElementById('record-status').textContent"
+                           ".startsWith('refused')", timeout=20000)
+    assert "exists already" in page.text_content("#record-status")
+
+
+@pytest.mark.timeout(240)
+def test_the_step_button_runs_the_scenario_with_progress_and_locks_meanwhile(page, dashboard):
+    from furuta_analysis.analyze import analyze_bag
+    _, _, runs = dashboard
+    page.click("[data-scenario=step]")
+    page.wait_for_function("document.getElementById('scenario-status').textContent"
+                           ".startsWith('playing step')", timeout=40000)
+    assert page.is_disabled("[data-scenario=rls_convergence]")
+    assert page.is_disabled("#record-start")
+    assert page.evaluate("document.querySelector(\"#panel-furuta_controller fieldset\")"
+                         ".disabled")
+    page.wait_for_function("document.getElementById('scenario-progress').value > 0.1",
+                           timeout=30000)
+    page.wait_for_function("document.getElementById('scenario-status').textContent"
+                           ".startsWith('step done')", timeout=120000)
+    assert not page.is_disabled("[data-scenario=step]")
+    bag = page.text_content("#scenario-status").split("done: ", 1)[1]
+    result = analyze_bag(bag)
+    assert result["scenario"] == "step"
+    assert result["catch_time_s"] is not None            # swung up from hanging and caught
+    assert {p["name"] for p in result["phases"]} == {"before_step", "step"}
+    assert str(runs) in bag
