@@ -11,7 +11,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -178,7 +177,10 @@ def test_recording_start_and_stop_give_a_bag_listed_as_a_run(page, dashboard):
                            ".startsWith('saved')", timeout=60000)
     info = bag_info(runs / "from-the-page")
     counts = {name: t["count"] for name, t in info["topics"].items()}
-    assert counts["/furuta/joint_states"] > 100          # 2 s at 100 Hz, and some
+    # 2 s at 100 Hz: recording starts once every stream is in, so each has them all
+    for topic in ("/furuta/joint_states", "/furuta/command", "/furuta/controller/status",
+                  "/furuta/friction/estimate"):
+        assert counts[topic] > 150, counts
     page.wait_for_selector("#runs-list tr[data-run='from-the-page']", timeout=20000)
     # the same name again is refused with the reason, and nothing is overwritten
     page.fill("#bag-name", "from-the-page")

@@ -20,13 +20,13 @@ from typing import Callable, Optional, Sequence
 
 import yaml
 from lifecycle_msgs.msg import Transition
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from furuta_common import topics
 from furuta_common.graph import GraphClient, GraphError
 from furuta_common.processes import ProcessGroup
-from furuta_common.qos import LATCHED_QOS
+from furuta_common.qos import LATCHED_QOS, RECORD_QOS
 from furuta_common.scenario import Scenario
 from furuta_recorder.recorder_params import TOPIC_TYPES
 
@@ -158,14 +158,24 @@ def start_recorder(group: ProcessGroup, client: GraphClient, bag_path: Path, nod
             "scenario_start_s": f"{client.node.get_clock().now().nanoseconds * 1e-9:.9f}"}
     meta_file = run_dir / "bag_metadata.yaml"
     meta_file.write_text(yaml.safe_dump(meta, sort_keys=False))
-    before = client.node.count_subscribers(topics.JOINT_STATES)
+    status: list = []
+    watch = client.node.create_subscription(Float64MultiArray, topics.RECORDER_STATUS,
+                                            status.append, RECORD_QOS)
     group.start(name, recorder_argv(bag_path, list(TOPIC_TYPES), meta_file))
+    # Recording means every stream is in: discovery matches the recorder with each
+    # publisher on its own, a second or more apart on a loaded machine, and a
+    # bag whose topics start at different times is not the run it claims to be.
+    streams = [t for t in TOPIC_TYPES if client.node.count_publishers(t) > 0]
+    seen = topics.RECORDER_STATUS_LAYOUT.index("topics_seen")
     try:
-        client.wait_for(lambda: client.node.count_subscribers(topics.JOINT_STATES) > before,
-                        30.0, "the recorder to subscribe")
+        client.wait_for(lambda: bool(status) and status[-1].data[seen] >= len(streams), 30.0,
+                        f"the recorder to take each of {', '.join(streams)}")
     except GraphError as exc:
         group.stop(names=[name])
         raise RunError(f"the recorder did not start: {exc}") from None
+    finally:
+        client.node.destroy_subscription(watch)
+    mark_scenario_start(meta_file, client.node.get_clock().now().nanoseconds)
     return meta_file
 
 

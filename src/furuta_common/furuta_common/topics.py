@@ -66,7 +66,8 @@ FRICTION_ESTIMATE_LAYOUT = ("model", "coulomb", "viscous", "offset", "var_coulom
 
 #: std_msgs/Float64MultiArray: the recorder's progress, RECORDER_STATUS_LAYOUT.
 RECORDER_STATUS = "/furuta/recorder/status"
-RECORDER_STATUS_LAYOUT = ("messages", "joint_states")
+#: messages written in all, of the joint states, and how many topics have had one.
+RECORDER_STATUS_LAYOUT = ("messages", "joint_states", "topics_seen")
 
 #: std_msgs/Float64MultiArray from the hardware driver, one per output it
 #: sends: per device sample (device_applied: what the device reports it

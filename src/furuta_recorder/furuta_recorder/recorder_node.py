@@ -73,7 +73,8 @@ class RecorderNode(Node):
         self.writer.write_idle()
         counts = self.writer.counts
         self._status_pub.publish(float_array(
-            [sum(counts.values()), counts.get(JOINT_STATES, 0)], RECORDER_STATUS_LAYOUT))
+            [sum(counts.values()), counts.get(JOINT_STATES, 0),
+             sum(1 for c in counts.values() if c > 0)], RECORDER_STATUS_LAYOUT))
 
     def destroy_node(self) -> None:
         writer = getattr(self, "writer", None)
