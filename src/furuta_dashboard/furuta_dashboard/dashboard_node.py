@@ -11,6 +11,7 @@ furuta_dashboard``, or ``furuta dashboard`` with a simulated graph.
 from __future__ import annotations
 
 import math
+import os
 import time
 from pathlib import Path
 
@@ -45,6 +46,8 @@ class DashboardNode(Node):
         super().__init__(node_name)
         self.params = NodeParameters(self, DASHBOARD_TABLE, prepare=dict, apply=self._apply)
         values = self.params.values
+        # Watching must not load the loop it watches: on a busy machine it yields first.
+        os.nice(max(0, values["nice"] - os.nice(0)))
         self.streams = {name: Stream(channels, values["window_s"], values["max_rate_hz"])
                         for name, channels in STREAMS.items()}
         self.mode = None

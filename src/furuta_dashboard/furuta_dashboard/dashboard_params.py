@@ -17,6 +17,9 @@ DASHBOARD_TABLE = ParamTable(
         ParamSpec("window_s", 20.0, "Time span of the plots", "s", 1.0, 300.0),
         ParamSpec("stale_s", 1.0, "No state for this long: the page says the graph is lost",
                   "s", 0.05, 60.0),
+        ParamSpec("nice", 10, "Scheduling niceness the node gives itself at start: the "
+                  "control loop's nodes, at 0, go first when the machine is busy", "", 0, 19,
+                  read_only=True),
         ParamSpec("runs_dir", "runs", "Folder of the bags it records and the runs it lists",
                   "", read_only=True),
         ParamSpec("nodes", "furuta_sim,furuta_controller,furuta_friction",

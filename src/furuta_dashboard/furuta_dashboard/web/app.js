@@ -28,7 +28,8 @@ function makePlots() {
       legend: {live: false},
       cursor: {show: false},
       axes: [{label: "t (s)"}, {}],
-      series: [{}].concat(p.labels.map((label, i) => ({label, stroke: COLOURS[i], width: 1.2}))),
+      series: [{}].concat(p.labels.map((label, i) => ({label, stroke: COLOURS[i], width: 1,
+                                                       points: {show: false}}))),
     };
     state.plots[name] = new uPlot(opts, [[], ...p.channels.map(() => [])], el);
   }
@@ -58,14 +59,30 @@ function append(name, cols, replace) {
   if (t.length) state.dirty = true;
 }
 
-function draw() {
-  // One redraw per animation frame at most, whatever the push rate; none while hidden.
-  if (state.dirty && !document.hidden) {
+// The page shares the machine with the control loop: it redraws at most DRAW_HZ times a
+// second, none while hidden, and with no more points per line than the plot has pixels.
+const DRAW_HZ = 10;
+let lastDraw = 0;
+
+function thin(d, width) {
+  const n = d.t.length;
+  const step = Math.max(1, Math.ceil(n / Math.max(100, width)));
+  if (step === 1) return [d.t, d.cols];
+  const idx = [];
+  for (let k = n - 1; k >= 0; k -= step) idx.push(k);
+  idx.reverse();
+  return [idx.map((k) => d.t[k]), d.cols.map((c) => idx.map((k) => c[k]))];
+}
+
+function draw(now) {
+  if (state.dirty && !document.hidden && now - lastDraw >= 1000 / DRAW_HZ) {
     state.dirty = false;
+    lastDraw = now;
     for (const name of Object.keys(PLOTS)) {
       const d = state.data[name];
       const newest = d.t.length ? d.t[d.t.length - 1] : 0;
-      state.plots[name].setData([d.t.map((t) => t - newest), ...d.cols]);
+      const [t, cols] = thin(d, state.plots[name].width);
+      state.plots[name].setData([t.map((x) => x - newest), ...cols]);
     }
   }
   requestAnimationFrame(draw);
