@@ -43,7 +43,8 @@ from furuta_common import topics
 from furuta_common.qos import MONITOR_QOS
 rclpy.init()
 node = Node("bare_watcher")
-for kind, topic in ((JointState, topics.JOINT_STATES), (Float64MultiArray, topics.CONTROLLER_STATUS),
+for kind, topic in ((JointState, topics.JOINT_STATES),
+                    (Float64MultiArray, topics.CONTROLLER_STATUS),
                     (Float64MultiArray, topics.FRICTION_ESTIMATE)):
     node.create_subscription(kind, topic, lambda m: None, MONITOR_QOS)
 try:
@@ -131,8 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     for cond in ("without", "bare", "node", "with"):
         print(f"{cond:10}" + "".join(f"{summary[cond][k]:17.1f}" for k in KEYS))
     for cond in ("bare", "node", "with"):
-        print(f"{cond + '/w.o.':10}" + "".join(f"{ratios[cond].get(k, float('nan')):17.3f}"
-                                              for k in KEYS))
+        cells = "".join(f"{ratios[cond].get(k, float('nan')):17.3f}" for k in KEYS)
+        print(f"{cond + '/w.o.':10}" + cells)
     return 0
 
 
