@@ -212,3 +212,25 @@ def test_the_step_button_runs_the_scenario_with_progress_and_locks_meanwhile(pag
     assert result["catch_time_s"] is not None            # swung up from hanging and caught
     assert {p["name"] for p in result["phases"]} == {"before_step", "step"}
     assert str(runs) in bag
+
+
+def test_a_lost_graph_is_said_and_its_return_too(page, dashboard):
+    """The plant stopped (SIGSTOP: no state) for a few seconds: the page says the graph is
+    lost; once it runs again the banner goes. Last in the module: it stalls the graph."""
+    plants = subprocess.run(["pgrep", "-f", "furuta_sim.plant_node"], capture_output=True,
+                            text=True).stdout.split()
+    # the dashboard's own plant: the one whose environment has this test's domain
+    domain = str(dashboard[1])
+    ours = [p for p in plants if f"ROS_DOMAIN_ID={domain}".encode() in
+            open(f"/proc/{p}/environ", "rb").read().split(b"\0")]
+    assert len(ours) == 1, (plants, domain)
+    pid = int(ours[0])
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        page.wait_for_function("document.getElementById('banner').textContent"
+                               ".startsWith('No state for')", timeout=20000)
+        assert "lost" in page.text_content("#banner")
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    page.wait_for_function("document.getElementById('banner').classList.contains('hidden')",
+                           timeout=20000)
