@@ -148,7 +148,7 @@ def test_recorded_bag_is_read_by_rosbags_and_mcap_with_the_published_counts(grap
         client.spin_for(0.01)
     client.wait_for(lambda: status and status[-1].data[0] >= 2 * n, 30.0,
                     "the recorder's status to report every message")
-    assert list(status[-1].data) == [2 * n, n]
+    assert list(status[-1].data) == [2 * n, n, 2]         # messages, states, topics seen
     codes = group.stop(names=["recorder"], grace_s=30.0)
     assert codes["recorder"] == 0
 

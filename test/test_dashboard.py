@@ -11,6 +11,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -98,11 +99,16 @@ def node_value(domain, node, name):
 
 def panel(page, node, group):
     selector = f"#panel-{node} fieldset[data-group='{group}']"
+    # A panel has appeared after more than 30 s in 2 of about 15 runs here (the cause is
+    # not found yet: see the note); the wait is long so that a slow one is seen
+    # in the printed time, and a missing one still fails.
+    start = time.monotonic()
     try:
-        page.wait_for_selector(selector, timeout=30000, state="attached")
+        page.wait_for_selector(selector, timeout=90000, state="attached")
+        print(f"{selector}: {time.monotonic() - start:.1f} s")
     except Exception:
         raise AssertionError(f"no {selector}; the panels say: "
-                             f"{page.text_content('#panels')[:500]!r}") from None
+                             f"{page.text_content('#panels')[-400:]!r}") from None
     return selector
 
 

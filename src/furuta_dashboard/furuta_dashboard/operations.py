@@ -94,7 +94,8 @@ class Operations:
     def describe(self, node: str) -> list[dict]:
         """Every parameter of ``node``: descriptor and value (what a panel is made of)."""
         try:
-            names = self.client.list_parameters(node, timeout_s=3.0)
+            # services of a node just discovered can take seconds more to be seen
+            names = self.client.list_parameters(node, timeout_s=10.0)
             descriptors = self.client.describe_parameters(node, names)
             values = self.client.parameter_values(node, names)
         except GraphError as exc:

@@ -62,7 +62,6 @@ function append(name, cols, replace) {
 // The page shares the machine with the control loop: it redraws at most DRAW_HZ times a
 // second, none while hidden, and with no more points per line than the plot has pixels.
 const DRAW_HZ = 10;
-let lastDraw = 0;
 
 function thin(d, width) {
   const n = d.t.length;
@@ -74,10 +73,9 @@ function thin(d, width) {
   return [idx.map((k) => d.t[k]), d.cols.map((c) => idx.map((k) => c[k]))];
 }
 
-function draw(now) {
-  if (state.dirty && !document.hidden && now - lastDraw >= 1000 / DRAW_HZ) {
+function draw() {
+  if (state.dirty && !document.hidden) {
     state.dirty = false;
-    lastDraw = now;
     for (const name of Object.keys(PLOTS)) {
       const d = state.data[name];
       const newest = d.t.length ? d.t[d.t.length - 1] : 0;
@@ -85,7 +83,12 @@ function draw(now) {
       state.plots[name].setData([t.map((x) => x - newest), ...cols]);
     }
   }
-  requestAnimationFrame(draw);
+}
+
+// A timer, not an animation-frame loop: a loop asks the browser for a frame 60 times a
+// second even with nothing new; this wakes it DRAW_HZ times and draws only what changed.
+function drawLoop() {
+  setTimeout(() => requestAnimationFrame(() => { draw(); drawLoop(); }), 1000 / DRAW_HZ);
 }
 
 // ----------------------------------------------------------------- socket
@@ -123,15 +126,25 @@ function showBanner(text) {
   el.classList.toggle("hidden", !text);
 }
 
+// Text set only when it changes: every change is a layout and a paint.
+function setText(id, text, className) {
+  const el = $(id);
+  if (el.textContent !== text) el.textContent = text;
+  if (className !== undefined && el.className !== className) el.className = className;
+}
+
+let lastAgeShown = 0;
+
 function showStatus(s) {
   state.status = s;
-  $("mode").textContent = `mode: ${s.mode_name}`;
-  $("mode").className = "badge " + (s.mode_name === "fault" ? "bad" : "");
-  $("catch").textContent = s.caught ? `caught ${s.caught_for_s != null ?
-    s.caught_for_s.toFixed(1) + " s" : ""}` : "not caught";
-  $("catch").className = "badge " + (s.caught ? "ok" : "");
-  $("age").textContent = s.state_age_s == null ? "no state yet" :
-    `last state ${(s.state_age_s * 1000).toFixed(0)} ms ago`;
+  setText("mode", `mode: ${s.mode_name}`, "badge " + (s.mode_name === "fault" ? "bad" : ""));
+  setText("catch", s.caught ? `caught ${s.caught_for_s != null ?
+    s.caught_for_s.toFixed(0) + " s" : ""}` : "not caught", "badge " + (s.caught ? "ok" : ""));
+  if (performance.now() - lastAgeShown > 500 || s.lost) {
+    lastAgeShown = performance.now();
+    setText("age", s.state_age_s == null ? "no state yet" :
+      `last state ${(s.state_age_s * 1000).toFixed(0)} ms ago`);
+  }
   if (s.lost) {
     showBanner(s.state_age_s == null ? "No state from the plant or driver yet: is the graph " +
       "running on this ROS domain?" : `No state for ${s.state_age_s.toFixed(1)} s: the graph ` +
@@ -163,9 +176,9 @@ function showRecording(rec) {
   $("bag-name").disabled = !!rec || scenarioOn;
   if (rec) {
     const s = (Date.now() / 1000 - rec.started).toFixed(0);
-    $("record-status").textContent = `recording into ${rec.bag} (${s} s)`;
+    setText("record-status", `recording into ${rec.bag} (${s} s)`);
   } else if (!state.busy && !$("record-status").dataset.keep) {
-    $("record-status").textContent = "not recording";
+    setText("record-status", "not recording");
   }
 }
 
@@ -192,7 +205,8 @@ function showScenario(sc) {
   // Panels of the nodes a scenario changes are locked while it plays.
   document.querySelectorAll("#panels fieldset").forEach((f) => { f.disabled = running; });
   if (!sc) return;
-  $("scenario-progress").value = sc.duration_s ? sc.t / sc.duration_s : 0;
+  const value = sc.duration_s ? Math.round(100 * sc.t / sc.duration_s) / 100 : 0;
+  if ($("scenario-progress").value !== value) $("scenario-progress").value = value;
   const words = {running: `playing ${sc.name}: ${sc.t.toFixed(1)} of ${sc.duration_s} s`,
                  done: `${sc.name} done: ${sc.bag}`, cancelled: `${sc.name} cancelled`,
                  failed: `${sc.name} failed: ${sc.message}`};
@@ -311,15 +325,27 @@ async function loadPanels() {
     box.textContent = "no node of the graph found yet; retrying…";
     setTimeout(loadPanels, 2000); return;
   }
-  box.textContent = ""; box.classList.remove("muted");
+  if (!Object.keys(state.panels).length) { box.textContent = ""; box.classList.remove("muted"); }
+  let missing = false;
   for (const node of nodes.result) {
+    if (state.panels[node]) continue;
     const r = await api(`/api/params/${node}`);
-    if (!r.ok) { const e = document.createElement("div"); e.className = "reason refused";
-      e.textContent = `${node}: ${r.reason}`; box.appendChild(e); continue; }
+    const error = $(`error-${node}`);
+    if (!r.ok) {
+      // said, and asked again: a node just discovered may not answer yet
+      const e = error || document.createElement("div");
+      e.id = `error-${node}`; e.className = "reason refused";
+      e.textContent = `${node}: ${r.reason} (retrying)`;
+      if (!error) box.appendChild(e);
+      missing = true;
+      continue;
+    }
+    if (error) error.remove();
     state.panels[node] = r.result;
     box.appendChild(buildPanel(node, r.result));
   }
   if (state.status) showScenario(state.status.scenario);
+  if (missing) setTimeout(loadPanels, 2000);
 }
 
 // ------------------------------------------------------------------ runs
@@ -359,7 +385,7 @@ async function loadRuns() {
 // ------------------------------------------------------------------ start
 window.addEventListener("load", () => {
   makePlots();
-  requestAnimationFrame(draw);
+  drawLoop();
   connect();
   $("record-start").addEventListener("click", () => record("start"));
   $("record-stop").addEventListener("click", () => record("stop"));
