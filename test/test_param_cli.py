@@ -129,8 +129,8 @@ def test_describe_list_and_missing_names(controller):
     assert out.returncode == 0, out.stderr
     assert "  lqr.R (type: double)" in out.stdout.splitlines()
     assert all(line.startswith("  lqr.") for line in out.stdout.splitlines())
-    # discovery of a fresh process under CI's load: the documented knob
-    out = furuta(domain, "param", "list", "--spin-time", "2")
+    # discovery of a fresh process under CI's load took over 3 s there: the documented knob
+    out = furuta(domain, "param", "list", "--spin-time", "5")
     assert "/furuta_controller:" in out.stdout.splitlines()
     assert "_furuta_param" not in out.stdout          # its own hidden node is not listed
     out = furuta(domain, "param", "get", "/furuta_controller", "no.such")
@@ -145,7 +145,7 @@ def test_topic_list_echo_and_hz_on_a_running_plant(graph, ros_domain):
     group.start("furuta_sim", node_argv("furuta_sim.plant_node", [PARAMS / "furuta_sim.yaml"]))
     client.wait_for(lambda: client.node.count_publishers("/furuta/joint_states") > 0, 30.0,
                     "the plant's state publisher")
-    out = furuta(ros_domain, "topic", "list", "-t", "--spin-time", "2")
+    out = furuta(ros_domain, "topic", "list", "-t", "--spin-time", "5")
     assert out.returncode == 0, out.stderr
     assert "/furuta/joint_states [sensor_msgs/msg/JointState]" in out.stdout.splitlines()
     out = furuta(ros_domain, "--json", "topic", "echo", "/furuta/joint_states", "--once")
