@@ -10,14 +10,14 @@ import time
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 import rclpy
-from rcl_interfaces.msg import (ParameterDescriptor, ParameterType, ParameterValue,
-                                SetParametersResult)
+from rcl_interfaces.msg import ParameterDescriptor, ParameterValue, SetParametersResult
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile
 
+from .param_values import to_python
 from .processes import discovery_range, restrict_discovery
 from .qos import CONTROL_QOS
 
@@ -168,7 +168,7 @@ class GraphClient:
         client = self._client(node)
         response = self._wait_future(client.get_parameters(names), timeout_s,
                                      f"get_parameters on {node}")
-        return {n: _python_value(v) for n, v in zip(names, response.values)}
+        return {n: to_python(v) for n, v in zip(names, response.values)}
 
     def list_parameters(self, node: str, prefixes: Sequence[str] = (),
                         timeout_s: float = 10.0) -> list[str]:
@@ -233,21 +233,3 @@ def _ros_value(value: Any) -> Any:
     if isinstance(value, list) and value and all(isinstance(v, (int, float)) for v in value):
         return [float(v) for v in value]
     return value
-
-
-def _python_value(value) -> Any:
-    kinds = {
-        ParameterType.PARAMETER_BOOL: "bool_value",
-        ParameterType.PARAMETER_INTEGER: "integer_value",
-        ParameterType.PARAMETER_DOUBLE: "double_value",
-        ParameterType.PARAMETER_STRING: "string_value",
-        ParameterType.PARAMETER_DOUBLE_ARRAY: "double_array_value",
-        ParameterType.PARAMETER_INTEGER_ARRAY: "integer_array_value",
-        ParameterType.PARAMETER_BOOL_ARRAY: "bool_array_value",
-        ParameterType.PARAMETER_STRING_ARRAY: "string_array_value",
-    }
-    attr = kinds.get(value.type)
-    if attr is None:
-        return None
-    result = getattr(value, attr)
-    return list(result) if "array" in attr else result

@@ -62,6 +62,20 @@ def to_python(value: ParameterValue) -> Any:
     return result
 
 
+def descriptor_row(name: str, descriptor: Any) -> dict:
+    """A ParameterDescriptor as plain data: type name, description, read-only, range, choices."""
+    ranges = list(descriptor.floating_point_range) or list(descriptor.integer_range)
+    extra = descriptor.additional_constraints
+    choices = ([c.strip() for c in extra[len("one of: "):].split(",")]
+               if extra.startswith("one of: ") else [])
+    return {"name": name, "type": TYPE_NAMES.get(descriptor.type, str(descriptor.type)),
+            "description": descriptor.description, "read_only": bool(descriptor.read_only),
+            "min": ranges[0].from_value if ranges else None,
+            "max": ranges[0].to_value if ranges else None,
+            "step": ranges[0].step if ranges else None,
+            "additional_constraints": extra, "choices": choices}
+
+
 def parse_text(text: str) -> Any:
     """A value typed by a user, read as ROS reads a parameter file's scalar.
 

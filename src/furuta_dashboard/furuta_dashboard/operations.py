@@ -20,7 +20,7 @@ from furuta_bringup.errors import RunError
 from furuta_bringup.live import play_live, start_recorder
 from furuta_bringup.scenario import ScenarioError, load_scenario
 from furuta_common.graph import GraphClient, GraphError
-from furuta_common.param_values import TYPE_NAMES, from_python, to_python
+from furuta_common.param_values import descriptor_row, from_python, to_python
 from furuta_common.processes import ProcessGroup
 
 #: The scenarios the page has buttons for.
@@ -31,18 +31,6 @@ LOCKED_DURING_SCENARIO = ("furuta_controller", "furuta_friction", "furuta_sim")
 
 class OperationError(RuntimeError):
     """A request the page made that cannot be done now; the text says why."""
-
-
-def _descriptor_row(name: str, d: Any, value: Any) -> dict:
-    ranges = list(d.floating_point_range) or list(d.integer_range)
-    choices = []
-    if d.additional_constraints.startswith("one of: "):
-        choices = [c.strip() for c in d.additional_constraints[len("one of: "):].split(",")]
-    return {"name": name, "type": TYPE_NAMES.get(d.type, str(d.type)),
-            "description": d.description, "read_only": bool(d.read_only),
-            "min": ranges[0].from_value if ranges else None,
-            "max": ranges[0].to_value if ranges else None, "choices": choices,
-            "value": value}
 
 
 class Operations:
@@ -100,7 +88,7 @@ class Operations:
             values = self.client.parameter_values(node, names)
         except GraphError as exc:
             raise OperationError(f"{node}: {exc}") from None
-        return [_descriptor_row(n, d, to_python(v))
+        return [{**descriptor_row(n, d), "value": to_python(v)}
                 for n, d, v in zip(names, descriptors, values)]
 
     def set(self, node: str, values: dict[str, Any]) -> tuple[bool, str, dict]:
@@ -213,8 +201,8 @@ class Operations:
                 continue
             gap = bag.parent / (bag.name + ".gap") / "report.html"
             rows.append({"name": bag.name, "modified": bag.stat().st_mtime,
-                         "report": f"{bag.name}.html" if bag.with_suffix(".html").exists()
-                         or (bag.parent / (bag.name + ".html")).exists() else None,
+                         "report": f"{bag.name}.html"
+                         if (bag.parent / (bag.name + ".html")).exists() else None,
                          "gap_report": f"{bag.name}.gap/report.html" if gap.exists() else None})
         return sorted(rows, key=lambda r: -r["modified"])
 

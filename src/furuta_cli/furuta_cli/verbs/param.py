@@ -226,7 +226,7 @@ def _set(args: argparse.Namespace) -> int:
 
 
 def _describe(args: argparse.Namespace) -> int:
-    from furuta_common.param_values import TYPE_NAMES
+    from furuta_common.param_values import descriptor_row
     client, node = _client(args)
     try:
         declared = _declared(client, node, args.names)
@@ -235,16 +235,7 @@ def _describe(args: argparse.Namespace) -> int:
     missing = [n for n in args.names if n not in declared]
     if missing:
         raise CliError(f"{node} has no parameter {', '.join(missing)}")
-    described = []
-    for name in args.names:
-        d = declared[name]
-        ranges = list(d.floating_point_range) or list(d.integer_range)
-        row = {"name": name, "type": TYPE_NAMES.get(d.type, str(d.type)),
-               "description": d.description, "read_only": bool(d.read_only),
-               "additional_constraints": d.additional_constraints}
-        if ranges:
-            row.update(min=ranges[0].from_value, max=ranges[0].to_value, step=ranges[0].step)
-        described.append(row)
+    described = [descriptor_row(name, declared[name]) for name in args.names]
 
     def human(r: dict) -> str:
         lines = []
@@ -255,7 +246,7 @@ def _describe(args: argparse.Namespace) -> int:
             lines.append("  Constraints:")
             if p["read_only"]:
                 lines.append("    Read only: true")
-            if "min" in p:
+            if p["min"] is not None:
                 lines += [f"    Min value: {p['min']}", f"    Max value: {p['max']}"]
                 if p["step"]:
                     lines.append(f"    Step: {p['step']}")
