@@ -14,7 +14,8 @@ def write_contract_bag(path: Path, t: np.ndarray, theta: np.ndarray, phi: np.nda
                        u: np.ndarray | None, *, names=("pendulum", "arm"),
                        recv_offset_ns: int | None = None, cmd_delay_ns: int | None = None,
                        theta_dot: np.ndarray | None = None, phi_dot: np.ndarray | None = None,
-                       repeat_states: Sequence[int] = ()) -> None:
+                       repeat_states: Sequence[int] = (),
+                       custom_data: dict[str, str] | None = None) -> None:
     """A bag written by "another program": rosbags' Writer, Jazzy types, MCAP, version 9.
 
     JointState with the joints in ``names`` order and header stamps ``t``;
@@ -29,6 +30,8 @@ def write_contract_bag(path: Path, t: np.ndarray, theta: np.ndarray, phi: np.nda
     own), else the positions' numerical derivative. The states of the
     samples in ``repeat_states`` are written twice (same stamp, the copy
     received 0.1 ms later), as a driver that re-sends a sample does.
+    ``custom_data`` goes into the metadata as it is (the project's keys, such as
+    ``scenario_start_s``, as a recorder of this project would write them).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
@@ -47,6 +50,8 @@ def write_contract_bag(path: Path, t: np.ndarray, theta: np.ndarray, phi: np.nda
     cmd_delay_ns = int(round(0.2 * period_ns)) if cmd_delay_ns is None else cmd_delay_ns
     writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
     writer.open()
+    for key, value in (custom_data or {}).items():
+        writer.set_custom_data(key, value)
     c_js = writer.add_connection(JS, "sensor_msgs/msg/JointState", typestore=store)
     c_cmd = (writer.add_connection(CMD, "std_msgs/msg/Float64MultiArray", typestore=store)
              if u is not None else None)

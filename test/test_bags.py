@@ -369,6 +369,24 @@ def test_analyze_a_foreign_bag_at_another_rate(tmp_path):
     np.testing.assert_array_equal(np.ravel(data["theta"]), theta)
 
 
+def test_a_recording_whose_first_samples_precede_its_start_mark_is_analysed(tmp_path):
+    """A live recording (the dashboard's Record, no scenario): the recorder marks its start
+    once every stream is in, after the first samples, so they lie before t = 0. Such a bag
+    was refused with a traceback; its phase now starts at the mark."""
+    t, _, phi, u = synthetic_signals()
+    theta = A_THETA * np.sin(2 * np.pi * F_THETA * t)         # balancing all along
+    bag = tmp_path / "live"
+    mark = float(t[0]) + 0.3
+    write_contract_bag(bag, t, theta, phi, u, custom_data={"scenario_start_s": f"{mark:.9f}"})
+    out = furuta("analyze", bag, "--json")
+    assert out.returncode == 0, out.stderr[-2000:]
+    r = json.loads(out.stdout)
+    assert r["scenario"] == "recorded" and r["scenario_start_s"] == pytest.approx(mark)
+    (phase,) = r["phases"]
+    assert phase["t_start_s"] == pytest.approx(0.0, abs=H)
+    assert phase["t_end_s"] == pytest.approx(t[-1] - mark, abs=H)
+
+
 # ----------------------------------------------------------------- 5. errors
 @pytest.fixture(scope="module")
 def broken_bags(tmp_path_factory):

@@ -99,12 +99,11 @@ def node_value(domain, node, name):
 
 def panel(page, node, group):
     selector = f"#panel-{node} fieldset[data-group='{group}']"
-    # A panel has appeared after more than 30 s in 2 of about 15 runs here (the cause is
-    # not found yet: see the issue's note); the wait is long so that a slow one is seen
-    # in the printed time, and a missing one still fails.
+    # The time is printed: a panel is asked for once its node is on the graph, and
+    # answers in well under a second here (5-6 s from a node's start, import included).
     start = time.monotonic()
     try:
-        page.wait_for_selector(selector, timeout=90000, state="attached")
+        page.wait_for_selector(selector, timeout=45000, state="attached")
         print(f"{selector}: {time.monotonic() - start:.1f} s")
     except Exception:
         raise AssertionError(f"no {selector}; the panels say: "
@@ -196,6 +195,31 @@ def test_recording_start_and_stop_give_a_bag_listed_as_a_run(page, dashboard):
     assert "exists already" in page.text_content("#record-status")
 
 
+@pytest.mark.timeout(300)
+def test_a_runs_report_is_made_from_its_button_and_a_failure_says_why(page, dashboard):
+    """The run recorded above: its "make report" button runs ``furuta report`` and the row
+    then links the report, served by the dashboard; a report that cannot be made says the
+    command's reason in the row (a run file removed under it)."""
+    url, _, runs = dashboard
+    row = "#runs-list tr[data-run='from-the-page']"
+    page.click("#runs-refresh")
+    page.click(f"{row} button:has-text('make report')")
+    link = page.wait_for_selector(f"{row} a:has-text('report')", timeout=180000)
+    assert (runs / "from-the-page.html").exists()
+    served = page.request.get(url.rstrip("/") + link.get_attribute("href"))
+    assert served.status == 200 and "from-the-page" in served.text()
+    # a bag whose data file is gone: the button says why, and the page goes on
+    (runs / "broken").mkdir()
+    shutil.copy(runs / "from-the-page" / "metadata.yaml", runs / "broken" / "metadata.yaml")
+    page.click("#runs-refresh")
+    page.click("#runs-list tr[data-run='broken'] button:has-text('make report')")
+    page.wait_for_selector("#runs-list tr[data-run='broken'] .reason.refused", timeout=120000)
+    reason = page.text_content("#runs-list tr[data-run='broken'] .reason.refused")
+    print(f"\nrefused report: {reason}")
+    assert reason.startswith(" failed: furuta report: error: ") and "unreadable bag" in reason
+    assert not (runs / "broken.html").exists()
+
+
 @pytest.mark.timeout(240)
 def test_the_step_button_runs_the_scenario_with_progress_and_locks_meanwhile(page, dashboard):
     from furuta_analysis.analyze import analyze_bag
@@ -240,3 +264,43 @@ def test_a_lost_graph_is_said_and_its_return_too(page, dashboard):
         os.kill(pid, signal.SIGCONT)
     page.wait_for_function("document.getElementById('banner').classList.contains('hidden')",
                            timeout=20000)
+
+
+def test_nodes_that_join_later_get_their_panels_and_the_wait_is_said(browser, tmp_path):
+    """``furuta dashboard --attach`` on an empty graph, then the controller, then the
+    estimator: the page says it found no node, then shows the controller's panel and says
+    which nodes it is still waiting for, then the estimator's panel too. (A page once
+    showed only the nodes on the graph at its first look, and never the later ones.)"""
+    from furuta_common.processes import ProcessGroup
+    domain = next_domain()
+    env = ros_environment(domain)
+    proc = subprocess.Popen([sys.executable, "-m", "furuta_cli.cli", "--json", "dashboard",
+                             "--attach", "--port", "0", "--runs", str(tmp_path / "runs")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    group = ProcessGroup(env=env, log_dir=tmp_path / "logs")
+    page = browser.new_page(viewport={"width": 1400, "height": 1000})
+    try:
+        line = proc.stdout.readline()
+        assert line, f"furuta dashboard printed nothing: {proc.stderr.read()[-3000:]}"
+        page.goto(json.loads(line)["url"])
+        page.wait_for_function("document.getElementById('panels').textContent"
+                               ".includes('no node of the graph found yet')", timeout=30000)
+        group.start_python("furuta_controller", "furuta_control.controller_node")
+        panel(page, "furuta_controller", "lqr")
+        page.wait_for_selector("#error-furuta_friction", timeout=10000)
+        assert "not on the graph" in page.text_content("#error-furuta_friction")
+        assert "not on the graph" in page.text_content("#error-furuta_sim")
+        group.start_python("furuta_friction", "furuta_friction.estimator_node")
+        panel(page, "furuta_friction", "general")
+        assert page.query_selector("#error-furuta_friction") is None
+        assert "not on the graph" in page.text_content("#error-furuta_sim")
+    finally:
+        page.close()
+        group.stop()
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()

@@ -170,9 +170,10 @@ def analyze_bag(path: Path | str) -> dict:
     signals, facts = signals_from_bag(bag)
     scenario = scenario_of(bag)
     if scenario is None:
-        start = float(signals.t[0])
         catch = np.flatnonzero(signals.mode == 1)
-        begin = float(signals.t[catch[0]]) if catch.size else start
+        # A live recording's clock starts at its start mark, after its first samples:
+        # the phase starts at that mark at the earliest (a scenario's phases start >= 0).
+        begin = max(0.0, float(signals.t[catch[0]]) if catch.size else float(signals.t[0]))
         scenario = parse_scenario({"name": "recorded", "duration_s": float(signals.t[-1]) + 1.0,
                                    "phases": [{"name": "balance", "start_s": begin,
                                                "end_s": float(signals.t[-1]) + 1e-6}]})

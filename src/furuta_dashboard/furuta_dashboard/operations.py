@@ -79,6 +79,11 @@ class Operations:
         seen = set(self.client.node_names())
         return [n for n in self.nodes if "/" + n in seen]
 
+    def panel_nodes(self) -> dict[str, list[str]]:
+        """The configured nodes and those of them on the graph now (the page waits for the
+        others: a graph starting up shows its nodes one by one)."""
+        return {"configured": list(self.nodes), "on_graph": self.on_graph()}
+
     def describe(self, node: str) -> list[dict]:
         """Every parameter of ``node``: descriptor and value (what a panel is made of)."""
         try:

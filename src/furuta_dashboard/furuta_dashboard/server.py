@@ -71,7 +71,7 @@ class _Api(tornado.web.RequestHandler):
 
 class _Nodes(_Api):
     async def get(self) -> None:
-        await self.run(self.server.ops.on_graph)
+        await self.run(self.server.ops.panel_nodes)
 
 
 class _Params(_Api):

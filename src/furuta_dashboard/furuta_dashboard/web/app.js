@@ -321,16 +321,26 @@ async function loadPanels() {
   const nodes = await api("/api/nodes");
   const box = $("panels");
   if (!nodes.ok) { box.textContent = `cannot list the nodes: ${nodes.reason}`; return; }
-  if (!nodes.result.length) {
+  const {configured, on_graph: onGraph} = nodes.result;
+  if (!onGraph.length) {
     box.textContent = "no node of the graph found yet; retrying…";
     setTimeout(loadPanels, 2000); return;
   }
   if (!Object.keys(state.panels).length) { box.textContent = ""; box.classList.remove("muted"); }
   let missing = false;
-  for (const node of nodes.result) {
+  for (const node of configured) {
     if (state.panels[node]) continue;
-    const r = await api(`/api/params/${node}`);
     const error = $(`error-${node}`);
+    if (!onGraph.includes(node)) {
+      // a graph starting shows its nodes one by one: wait for this one, and say so
+      const e = error || document.createElement("div");
+      e.id = `error-${node}`; e.className = "reason muted";
+      e.textContent = `${node}: not on the graph (yet); looking again every 2 s`;
+      if (!error) box.appendChild(e);
+      missing = true;
+      continue;
+    }
+    const r = await api(`/api/params/${node}`);
     if (!r.ok) {
       // said, and asked again: a node just discovered may not answer yet
       const e = error || document.createElement("div");
@@ -371,8 +381,13 @@ async function loadRuns() {
         b.textContent = `make ${label}`;
         b.addEventListener("click", async () => {
           b.disabled = true; b.textContent = "working…";
+          td.querySelector(".reason")?.remove();
           const m = await api("/api/runs", {name: run.name, kind});
-          if (!m.ok) { b.textContent = "failed"; b.title = m.reason; } else loadRuns();
+          if (m.ok) { loadRuns(); return; }
+          // the command's own last line, on the page: a title alone is never seen
+          b.textContent = `make ${label}`; b.disabled = false;
+          const why = document.createElement("span"); why.className = "reason refused";
+          why.textContent = ` failed: ${m.reason}`; td.appendChild(why);
         });
         td.appendChild(b);
       }
