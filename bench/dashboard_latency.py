@@ -1,8 +1,8 @@
 """The control loop's latency with the dashboard open, against without, in the same run.
 
 The loop is ``furuta bench``'s (:func:`furuta_bringup.bench.loop_latency`: the
-simulated plant in real time and the controller, a probe taking every state
-and command). Without: the loop alone. With: the dashboard node on the same
+simulated plant in real time and the controller, the hop timed by the plant
+itself). Without: the loop alone. With: the dashboard node on the same
 domain and a page open on it in headless chromium (Playwright), its plots
 drawing, for the whole measurement; node: the dashboard node with no page
 (what serving costs, apart from the browser); bare: a process that takes the

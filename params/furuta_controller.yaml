@@ -33,6 +33,8 @@
 # identify.stiff.kd: Identify: the stiff loop's arm velocity gain [u/(rad/s)] range [0, 100]
 # sample_period_s: Sample period h the gains are designed for (changeable online, as in the seed) [s] range [0.0005, 0.1]
 # discretisation: Discretisation of the linear model: exact zero-order hold or the seed's bilinear Phi with Gamma = B h one of zoh|bilinear
+# realtime_priority: SCHED_FIFO priority every thread of the node's process takes at start, so that other programs cannot delay the loop (0: the normal scheduler). Needs CAP_SYS_NICE (root, or an rtprio limit); refused: a warning and the normal scheduler. Real time only: lockstep runs ignore it range [0, 98] (read-only: set at start-up)
+# timing_log: An .npz file the node writes when it stops, with each state's arrival in the callback, the control step done and the command out (furuta_common.loop_timing; furuta bench reads it); empty: nothing kept (read-only: set at start-up)
 # model.l: Pendulum length [m] range [0.001, 10]
 # model.r: Arm length [m] range [0.001, 10]
 # model.M: Mass of the pendulum's end weight [kg] range [1e-06, 100]
@@ -117,6 +119,8 @@ furuta_controller:
         kd: 0.25
     sample_period_s: 0.01
     discretisation: zoh
+    realtime_priority: 40
+    timing_log: ''
     model:
       l: 0.413
       r: 0.235

@@ -4,6 +4,7 @@
 # device: Device path (a serial port, or the emulator's pty) (read-only: set at start-up)
 # baud: Serial line speed [bit/s] range [1200, 12000000] (read-only: set at start-up)
 # sample_period_s: The rig's sample period; the device must agree at the handshake [s] range [0.0005, 0.1] (read-only: set at start-up)
+# realtime_priority: SCHED_FIFO priority every thread of the node's process takes at start, so that other programs cannot delay the loop (0: the normal scheduler). Needs CAP_SYS_NICE (root, or an rtprio limit); refused: a warning and the normal scheduler. Real time only: lockstep runs ignore it range [0, 98] (read-only: set at start-up)
 # handshake_timeout_s: Wait for the device's HELLO_ACK [s] range [0.05, 30]
 # device_timeout_s: No sample for this long: the device is silent; output zero, report, reconnect [s] range [0.005, 10]
 # reconnect_period_s: Wait between reconnection attempts [s] range [0.01, 60]
@@ -30,6 +31,7 @@ furuta_driver:
     device: ''
     baud: 921600
     sample_period_s: 0.01
+    realtime_priority: 40
     handshake_timeout_s: 1.0
     device_timeout_s: 0.1
     reconnect_period_s: 0.5

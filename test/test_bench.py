@@ -23,8 +23,17 @@ def test_bench_reports_latency_and_lockstep_speed_with_baselines(ros_domain):
     assert [row["period_s"] for row in r["latency"]] == [0.01, 0.005]
     for row in r["latency"]:
         for key in ("period_s", "median_us", "p99_us", "max_us", "deadline_misses", "samples",
-                    "echo_median_us", "echo_p99_us", "baseline_median_us", "baseline_p99_us"):
+                    "echo_median_us", "echo_p99_us", "baseline_median_us", "baseline_p99_us",
+                    "floor_echo_median_us", "floor_echo_p99_us", "echo_median_ratio",
+                    "echo_p99_ratio", "unanswered", "step_median_us", "publish_median_us"):
             assert key in row, key
+        # the floor was measured in this run, and every echo figure is given against it
+        assert 0 < row["floor_echo_median_us"] <= row["floor_echo_p99_us"]
+        assert row["echo_median_ratio"] == pytest.approx(
+            row["echo_median_us"] / row["floor_echo_median_us"])
+        assert row["echo_p99_ratio"] == pytest.approx(
+            row["echo_p99_us"] / row["floor_echo_p99_us"])
+        assert 0 <= row["unanswered"] <= row["deadline_misses"]
         assert 10 < row["samples"] <= 1.05 * 2.0 / row["period_s"], row
         assert 0 <= row["median_us"] <= row["p99_us"] <= row["max_us"]
         assert 0 <= row["deadline_misses"] <= row["samples"]

@@ -16,6 +16,7 @@
   <exec_depend>furuta_bag</exec_depend>
   <exec_depend>furuta_recorder</exec_depend>
   <exec_depend>furuta_analysis</exec_depend>
+  <exec_depend>furuta_bench</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -18,6 +18,7 @@
   <exec_depend>furuta_analysis</exec_depend>
   <exec_depend>furuta_bringup</exec_depend>
   <exec_depend>furuta_dashboard</exec_depend>
+  <exec_depend>furuta_bench</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

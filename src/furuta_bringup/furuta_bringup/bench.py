@@ -1,8 +1,9 @@
 """``furuta bench``'s measurements: the real-time loop's latency and lockstep speed.
 
 Latency, per sample period: the simulated plant runs in real time with the
-controller, and a probe node takes every state and command for the given
-seconds. For each sample:
+controller for the given seconds, and keeps its own timing
+(:mod:`furuta_common.loop_timing`: nothing else listens on the loop's
+topics). For each sample:
 
 * *lateness*: its stamp (the plant's timer callback, after the integration
   step) minus the latest point of the timer's grid at or before it
@@ -10,10 +11,11 @@ seconds. For each sample:
   p99, max; a callback more than a period late cannot be told from a later
   tick and counts from that one (the timer skips the ticks it missed:
   ``skipped_ticks``);
-* *echo*: the command answering it (``data[1]`` is the state's stamp)
-  arrived at the probe this long after the stamp: state out, through the
-  controller, command back; a *deadline miss* is an echo longer than the
-  period (the answer missed the next sample).
+* *echo* (the hop): the command answering it (``data[1]`` is the state's
+  stamp) arrived at the plant this long after the stamp: state out, through
+  the controller, command back, on the plant's one clock; a *deadline miss*
+  is a sample answered later than a period, or never;
+* the tick's phases: the integration step, and the publish of the state.
 
 The baseline, measured in the same run right before: a bare Python loop that
 sleeps to each deadline of the same period for the same time (no ROS), its
@@ -30,12 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-from furuta_common import topics
 from furuta_common.graph import GraphClient
+from furuta_common.loop_timing import hop_figures, hop_parts
 from furuta_common.processes import ProcessGroup
-from furuta_common.qos import CONTROL_QOS
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from .runner import CONTROLLER_NODE, PLANT_NODE, write_params
 from .tables import TABLES
@@ -87,55 +86,127 @@ def sleep_loop_lateness(period_s: float, seconds: float) -> np.ndarray:
 
 
 def loop_latency(period_s: float, seconds: float, work: Path, env: dict) -> dict:
-    """Plant (real time) and controller at ``period_s``: lateness and echo figures."""
+    """Plant (real time) and controller at ``period_s``: lateness, hop and the tick's phases.
+
+    The plant keeps its own timing (its ``timing_log``,
+    :mod:`furuta_common.loop_timing`): no third process listens on the loop's
+    topics. The first seconds (start-up) are left out by the stamps.
+    """
     substeps = max(1, math.ceil(period_s / 0.001 - 1e-9))
+    work.mkdir(parents=True, exist_ok=True)
+    timing = work / f"plant_timing_{period_s * 1e3:g}ms.npz"
+    control_timing = work / f"controller_timing_{period_s * 1e3:g}ms.npz"
+    for old in (timing, control_timing):
+        old.unlink(missing_ok=True)
     values = {
         PLANT_NODE: TABLES[PLANT_NODE].resolve({"clock_mode": "realtime",
                                                 "sample_period_s": period_s,
                                                 "substeps": substeps,
+                                                "timing_log": str(timing),
                                                 "initial_state": [0.0, 0.0, 0.0, 0.0]}),
-        CONTROLLER_NODE: TABLES[CONTROLLER_NODE].resolve({"sample_period_s": period_s}),
+        CONTROLLER_NODE: TABLES[CONTROLLER_NODE].resolve({"sample_period_s": period_s,
+                                                          "timing_log": str(control_timing)}),
     }
-    work.mkdir(parents=True, exist_ok=True)
     params = work / f"bench_{period_s * 1e3:g}ms.yaml"
     write_params(values, params)
-    group = ProcessGroup(env=env, log_dir=work / "logs")
-    client = None
-    try:
+    group = _started(env, work, [
+        (node, [sys.executable, "-m", module, "--ros-args", "--params-file", str(params)])
         for node, module in ((CONTROLLER_NODE, "furuta_control.controller_node"),
-                             (PLANT_NODE, "furuta_sim.plant_node")):
-            group.start(node, [sys.executable, "-m", module, "--ros-args", "--params-file",
-                               str(params)])
-        client = GraphClient("furuta_bench")
-        states: list = []
-        echoes: list = []
-        client.node.create_subscription(
-            JointState, topics.JOINT_STATES,
-            lambda m: states.append(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9),
-            CONTROL_QOS)
+                             (PLANT_NODE, "furuta_sim.plant_node"))])
+    since, until = _timed_window(group, [PLANT_NODE, CONTROLLER_NODE], seconds)
+    for path in (timing, control_timing):
+        if not path.exists():
+            raise RuntimeError(f"no timing written ({path})")
+    figures = hop_figures(timing, since_s=since, until_s=until)
+    row = loop_figures(figures, period_s)
+    parts = hop_parts(figures, hop_figures(control_timing, since_s=since, until_s=until))
+    # a part of a sample never answered is NaN (no command came back)
+    row["hop_parts_median_us"] = {
+        name: float(np.nanmedian(v) * 1e6) if np.isfinite(v).any() else math.nan
+        for name, v in parts.items()}
+    return row
 
-        def on_command(msg: Float64MultiArray) -> None:
-            if len(msg.data) >= 2 and math.isfinite(msg.data[1]):
-                now = client.node.get_clock().now().nanoseconds * 1e-9
-                echoes.append(now - msg.data[1])
-        client.node.create_subscription(Float64MultiArray, topics.COMMAND, on_command,
-                                        CONTROL_QOS)
-        client.wait_for(lambda: len(states) > 10 and len(echoes) > 10, 60.0,
-                        "the plant and controller to run")
-        states.clear()
-        echoes.clear()
-        client.spin_for(seconds)
-    finally:
-        if client is not None:
-            client.close()
+
+#: Seconds between the nodes' appearance and the measurement (discovery, first samples).
+_WARM_UP_S = 3.0
+
+
+def _started(env: dict, work: Path, commands: list[tuple[str, list[str]]]) -> ProcessGroup:
+    """A process group with ``commands`` started; stopped again if one cannot start."""
+    group = ProcessGroup(env=env, log_dir=work / "logs")
+    try:
+        for name, argv in commands:
+            group.start(name, argv)
+    except BaseException:
         group.stop()
-    lateness, measured_period, skipped = grid_lateness(np.array(states), period_s)
-    echo = np.array(echoes)
+        raise
+    return group
+
+
+def _timed_window(group: ProcessGroup, nodes: list[str], seconds: float) -> tuple[float, float]:
+    """Wait for ``nodes``, warm up, then let them run ``seconds``: (since, until) on the
+    wall clock (s), the window the figures are taken over; the group stopped after."""
+    try:
+        with GraphClient("furuta_bench") as client:
+            client.wait_for(lambda: group.failed() or set(nodes) <= {
+                n for n, _ in client.node.get_node_names_and_namespaces()}, 60.0,
+                f"nodes {nodes}")
+        for proc in group.failed():
+            raise RuntimeError(f"{proc.name} exited: {proc.log_tail(5)}")
+        time.sleep(_WARM_UP_S)
+        since = time.time()
+        time.sleep(seconds)
+        return since, time.time()
+    finally:
+        group.stop()
+
+
+def floor_latency(period_s: float, seconds: float, work: Path, env: dict) -> dict:
+    """The echo floor at ``period_s`` (:mod:`furuta_bench.echo_floor`): the loop's two hops,
+    same QoS and message types, nothing in between; its echo median and p99 (us)."""
+    from furuta_bench.echo_params import ECHO_SOURCE_TABLE
+    work.mkdir(parents=True, exist_ok=True)
+    timing = work / f"floor_timing_{period_s * 1e3:g}ms.npz"
+    timing.unlink(missing_ok=True)
+    params = work / f"floor_{period_s * 1e3:g}ms.yaml"
+    params.write_text(ECHO_SOURCE_TABLE.to_yaml(ECHO_SOURCE_TABLE.resolve(
+        {"sample_period_s": period_s, "timing_log": str(timing)})))
+    group = _started(env, work, [
+        ("furuta_echo_reply", [sys.executable, "-c", _REPLY]),
+        ("furuta_echo_source", [sys.executable, "-c", _SOURCE, "--ros-args", "--params-file",
+                                str(params)])])
+    since, until = _timed_window(group, ["furuta_echo_source", "furuta_echo_reply"], seconds)
+    if not timing.exists():
+        raise RuntimeError(f"the echo source wrote no timing ({timing})")
+    hop = hop_figures(timing, since_s=since, until_s=until)["hop_s"]
+    answered = hop[np.isfinite(hop)]
+    if answered.size == 0:
+        raise RuntimeError("the echo floor answered no state")
+    return {"floor_echo_median_us": float(np.median(answered) * 1e6),
+            "floor_echo_p99_us": float(np.percentile(answered, 99) * 1e6),
+            "floor_unanswered": int(np.isnan(hop).sum())}
+
+
+_SOURCE = "import sys; from furuta_bench.echo_floor import source_main; sys.exit(source_main())"
+_REPLY = "import sys; from furuta_bench.echo_floor import reply_main; sys.exit(reply_main())"
+
+
+def loop_figures(figures: dict, period_s: float) -> dict:
+    """``furuta bench``'s row for one period from :func:`hop_figures`' arrays."""
+    lateness, measured_period, skipped = grid_lateness(figures["stamps"], period_s)
+    hop = figures["hop_s"]
+    answered = hop[np.isfinite(hop)]
+    if answered.size == 0:
+        raise RuntimeError("no command answered any sample: the controller did not run")
     out = {"period_s": period_s, "samples": int(lateness.size), **quantiles(lateness),
            "measured_period_s": measured_period, "skipped_ticks": skipped,
-           "deadline_misses": int(np.sum(echo > period_s)),
-           "echo_median_us": float(np.median(echo) * 1e6),
-           "echo_p99_us": float(np.percentile(echo, 99) * 1e6)}
+           # a sample answered late, or never, missed its deadline
+           "deadline_misses": int(np.sum(answered > period_s)) + figures["unanswered"],
+           "unanswered": figures["unanswered"],
+           "echo_median_us": float(np.median(answered) * 1e6),
+           "echo_p99_us": float(np.percentile(answered, 99) * 1e6),
+           "step_median_us": float(np.median(figures["step_s"]) * 1e6),
+           "publish_median_us": float(np.median(figures["publish_s"]) * 1e6)}
     return out
 
 

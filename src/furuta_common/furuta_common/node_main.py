@@ -11,6 +11,20 @@ from rclpy.node import Node
 from rclpy.signals import uninstall_signal_handlers
 
 from .params import ParamError
+from .realtime import take_priority
+
+
+def loop_priority(node: Node, priority: int, *, applies: bool = True) -> None:
+    """Take the real-time ``priority`` for ``node``'s process (see furuta_common.realtime),
+    saying so in the log; a refusal is a warning, not an error. ``applies=False`` (a
+    lockstep run) leaves the scheduler alone."""
+    if not applies or priority <= 0:
+        return
+    refused = take_priority(priority)
+    if refused:
+        node.get_logger().warning(refused)
+    else:
+        node.get_logger().info(f"SCHED_FIFO priority {priority}")
 
 
 def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) -> int:

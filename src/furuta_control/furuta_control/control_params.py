@@ -19,6 +19,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from furuta_common.params import ParamSpec, ParamTable
+from furuta_common.realtime import priority_spec
 from furuta_sim.linear import METHODS, discrete_model
 from furuta_sim.plant_params import pendulum_from_values, pendulum_rows
 
@@ -132,6 +133,11 @@ CONTROL_TABLE = ParamTable(
         ParamSpec("discretisation", "zoh", "Discretisation of the linear model: exact "
                   "zero-order hold or the seed's bilinear Phi with Gamma = B h", "",
                   choices=METHODS),
+        priority_spec(),
+        ParamSpec("timing_log", "", "An .npz file the node writes when it stops, with each "
+                  "state's arrival in the callback, the control step done and the command out "
+                  "(furuta_common.loop_timing; furuta bench reads it); empty: nothing kept",
+                  read_only=True),
         *pendulum_rows(read_only=False),
         ParamSpec("lqr.Q", list(SEED_Q), "State weight Q, 4x4 row-major over (theta, "
                   "theta_dot, phi, phi_dot); symmetric positive semi-definite", "",

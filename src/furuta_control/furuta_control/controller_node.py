@@ -46,7 +46,8 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from furuta_common import msgs, topics
-from furuta_common.node_main import run_node
+from furuta_common.loop_timing import LoopTiming
+from furuta_common.node_main import loop_priority, run_node
 from furuta_common.qos import CONTROL_QOS, LATCHED_QOS, NEWEST_QOS, RECORD_QOS, STATUS_QOS
 from furuta_common.ros_params import NodeParameters, SlowStep
 
@@ -113,6 +114,8 @@ class ControllerNode(Node):
         self.older_states = 0
         self._period = StreamPeriod(self.params["sample_period_s"])
         self._estimates: list[tuple[float, list[float]]] = []
+        timing_log = self.params["timing_log"]
+        self._timing = LoopTiming() if timing_log else None
         self._cmd_pub = self.create_publisher(Float64MultiArray, topics.COMMAND, RECORD_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, topics.CONTROLLER_STATUS,
                                                  STATUS_QOS)
@@ -123,12 +126,20 @@ class ControllerNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._watchdog = None
         self._start_watchdog(self._period.value)
+        # a lockstep run (simulated time) is paced by the plant, not by the wall clock
+        loop_priority(self, self.params["realtime_priority"],
+                      applies=not self.get_parameter("use_sim_time").value)
         self.get_logger().info(f"controller up: L = {list(self.params.derived.L)}, "
                                f"l_r = {self.params.derived.l_r:.4f}")
 
     def destroy_node(self) -> None:
         if self.params.service is not None:
             self.params.service.close()
+        if self._timing is not None:
+            try:
+                self._timing.save(self.params["timing_log"])
+            except OSError as exc:
+                self.get_logger().error(f"timing not written: {exc}")
         super().destroy_node()
 
     def _apply(self, config: ControllerConfig, changed: set[str]) -> None:
@@ -170,6 +181,8 @@ class ControllerNode(Node):
         return response
 
     def _on_state(self, msg: JointState) -> None:
+        if self._timing is not None:
+            self._timing.tick_started()
         stamp = msgs.stamp_seconds(msg.header.stamp)
         if stamp < self._last_stamp - 1e-9:
             # Older than one answered already (a delayed or replayed sample).
@@ -186,6 +199,8 @@ class ControllerNode(Node):
         if earlier:
             self.controller.set_estimate(*earlier[-1])
         out = self.controller.step(msgs.read_joint_state(msg), self._reference)
+        if self._timing is not None:
+            self._timing.stepped()
         self._publish(out, stamp)
         if out.mode == FAULT:
             self.get_logger().error(f"fault: {self.controller.fault}: u = 0",
@@ -207,6 +222,8 @@ class ControllerNode(Node):
         u = out.u if math.isfinite(out.u) else 0.0
         # A NaN stamp: this answers no sample (a lockstep plant holds it, no step).
         self._cmd_pub.publish(msgs.command(u, math.nan if stamp is None else stamp))
+        if self._timing is not None and stamp is not None:
+            self._timing.published(stamp)
         c = self.controller.config
         self._status_pub.publish(msgs.float_array(
             (out.mode, u, out.u_lqr, out.u_ff, out.u_int, out.u_comp, out.u_swing,

@@ -54,7 +54,7 @@ from std_srvs.srv import Trigger
 
 from furuta_common import msgs, topics
 from furuta_common.commands import CommandGate
-from furuta_common.node_main import run_node
+from furuta_common.node_main import loop_priority, run_node
 from furuta_common.qos import CONTROL_QOS, NEWEST_QOS, STATUS_QOS
 from furuta_common.ros_params import NodeParameters
 
@@ -179,6 +179,8 @@ class DriverNode(LifecycleNode):
         self._last_sample = time.monotonic()
         self._thread = threading.Thread(target=self._read_loop, name="device", daemon=True)
         self._thread.start()
+        # after the device thread exists: it is the loop's path, and takes it too
+        loop_priority(self, p["realtime_priority"])
         self._status = "configured"
         return TransitionCallbackReturn.SUCCESS
 

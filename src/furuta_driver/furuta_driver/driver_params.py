@@ -4,6 +4,7 @@ from __future__ import annotations
 from typing import Any, Mapping, Optional
 
 from furuta_common.params import ParamSpec, ParamTable
+from furuta_common.realtime import priority_spec
 
 from .calibration import PHI_DOT_SOURCES, THETA_DOT_SOURCES, THETA_SOURCES, Calibration
 from .transport import TRANSPORTS
@@ -43,6 +44,7 @@ DRIVER_TABLE = ParamTable(
                   read_only=True),
         ParamSpec("sample_period_s", 0.01, "The rig's sample period; the device must agree "
                   "at the handshake", "s", 0.0005, 0.1, read_only=True),
+        priority_spec(),
         ParamSpec("handshake_timeout_s", 1.0, "Wait for the device's HELLO_ACK", "s",
                   0.05, 30.0),
         ParamSpec("device_timeout_s", 0.1, "No sample for this long: the device is silent; "

@@ -49,7 +49,8 @@ from std_srvs.srv import Trigger
 
 from furuta_common import msgs, topics
 from furuta_common.commands import CommandGate
-from furuta_common.node_main import run_node
+from furuta_common.loop_timing import LoopTiming
+from furuta_common.node_main import loop_priority, run_node
 from furuta_common.qos import (CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, NEWEST_QOS, RECORD_QOS,
                                STATUS_QOS)
 from furuta_common.ros_params import NodeParameters
@@ -85,6 +86,8 @@ class SimPlantNode(Node):
         self.lockstep_timeouts = 0
         self.command_timeouts = 0
         self._gate = CommandGate(values["command_max_state_age_s"], values["command_timeout_s"])
+        # Real time only: the hop is this node's to see (state out to command in).
+        self._timing = (LoopTiming() if values["timing_log"] and not self.lockstep else None)
 
         self._state_pub = self.create_publisher(JointState, topics.JOINT_STATES, RECORD_QOS)
         self._true_pub = self.create_publisher(JointState, topics.SIM_TRUE_STATE, STATUS_QOS)
@@ -102,6 +105,8 @@ class SimPlantNode(Node):
             self._publish_sample()
         else:
             self._timer = self.create_timer(values["sample_period_s"], self._realtime_tick)
+        # last: every thread of the process exists now, and takes the priority
+        loop_priority(self, values["realtime_priority"], applies=not self.lockstep)
         self.get_logger().info(
             f"plant up: {values['clock_mode']}, h = {values['sample_period_s']} s, "
             f"seed {values['seed']}")
@@ -146,6 +151,8 @@ class SimPlantNode(Node):
                 self._step_and_publish()
         else:
             now_s = self.get_clock().now().nanoseconds * 1e-9
+            if self._timing is not None and stamp is not None and math.isfinite(stamp):
+                self._timing.answered(stamp, now_s)
             if not self._gate.offer(u, stamp, now_s, time.monotonic()):
                 self.get_logger().warning(
                     f"command for a state {now_s - stamp:.3f} s old dropped "
@@ -177,6 +184,8 @@ class SimPlantNode(Node):
         return response
 
     def _realtime_tick(self) -> None:
+        if self._timing is not None:
+            self._timing.tick_started()
         if self._hold_until <= 0.0:
             return  # held at the start: no step, no sample, until the release
         now = time.monotonic()
@@ -186,6 +195,8 @@ class SimPlantNode(Node):
                                     throttle_duration_sec=1.0)
         self._command = self._gate.output(now)
         self.plant.step(self._command)
+        if self._timing is not None:
+            self._timing.stepped()
         self._t_ns = self.get_clock().now().nanoseconds
         self._publish_state()
 
@@ -210,6 +221,15 @@ class SimPlantNode(Node):
                 throttle_duration_sec=1.0)
             self._step_and_publish()
 
+    def destroy_node(self) -> None:
+        if self._timing is not None:
+            try:
+                path = self._timing.save(self.params["timing_log"])
+                self.get_logger().info(f"loop timing written to {path}")
+            except OSError as exc:
+                self.get_logger().error(f"loop timing not written: {exc}")
+        super().destroy_node()
+
     # ---------------------------------------------------------------- helpers
     def _step_and_publish(self) -> None:
         self.plant.step(self._command)
@@ -228,6 +248,8 @@ class SimPlantNode(Node):
         self._wait_since = time.monotonic()
         self._last_sample = msgs.joint_state(self._t_ns, self.plant.measure())
         self._state_pub.publish(self._last_sample)
+        if self._timing is not None:
+            self._timing.published(self._t_ns * 1e-9)
         theta, theta_dot, phi, phi_dot = self.plant.state
         self._true_pub.publish(msgs.joint_state(self._t_ns, (wrap_angle(theta), theta_dot,
                                                               phi, phi_dot)))

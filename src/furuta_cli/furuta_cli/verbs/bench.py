@@ -23,7 +23,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from furuta_bringup.bench import lockstep_factor, loop_latency, quantiles, sleep_loop_lateness
+    from furuta_bringup.bench import (floor_latency, lockstep_factor, loop_latency, quantiles,
+                                      sleep_loop_lateness)
     try:
         periods = [float(p) for p in args.periods.split(",") if p]
     except ValueError:
@@ -36,9 +37,14 @@ def run(args: argparse.Namespace) -> int:
         for period in periods:
             progress(f"furuta bench: baseline sleep loop at {period * 1e3:g} ms")
             base = quantiles(sleep_loop_lateness(period, args.seconds))
+            progress(f"furuta bench: the echo floor at {period * 1e3:g} ms")
+            floor = floor_latency(period, args.seconds, work / "floor", dict(os.environ))
             progress(f"furuta bench: plant and controller in real time at {period * 1e3:g} ms")
             row = loop_latency(period, args.seconds, work, dict(os.environ))
             row.update({f"baseline_{k}": v for k, v in base.items()})
+            row.update(floor)
+            row["echo_median_ratio"] = row["echo_median_us"] / floor["floor_echo_median_us"]
+            row["echo_p99_ratio"] = row["echo_p99_us"] / floor["floor_echo_p99_us"]
             latency.append(row)
         progress(f"furuta bench: lockstep run of {args.lockstep_s} s")
         lock = lockstep_factor(args.lockstep_s, work)
@@ -48,14 +54,20 @@ def run(args: argparse.Namespace) -> int:
 
 def human(r: dict) -> str:
     lines = [f"{'period':>8}{'samples':>9}{'late med':>10}{'p99':>9}{'max':>9}"
-             f"{'base med':>10}{'p99':>9}{'max':>9}{'echo med':>10}{'p99':>9}{'misses':>8}"
-             "   (us)"]
+             f"{'base med':>10}{'p99':>9}{'echo med':>10}{'p99':>9}{'floor med':>11}{'p99':>9}"
+             f"{'x floor':>9}{'p99':>7}{'misses':>8}   (us)"]
     for row in r["latency"]:
         lines.append(f"{row['period_s'] * 1e3:>6.1f}ms{row['samples']:>9}"
                      f"{row['median_us']:>10.0f}{row['p99_us']:>9.0f}{row['max_us']:>9.0f}"
                      f"{row['baseline_median_us']:>10.0f}{row['baseline_p99_us']:>9.0f}"
-                     f"{row['baseline_max_us']:>9.0f}{row['echo_median_us']:>10.0f}"
-                     f"{row['echo_p99_us']:>9.0f}{row['deadline_misses']:>8}")
+                     f"{row['echo_median_us']:>10.0f}{row['echo_p99_us']:>9.0f}"
+                     f"{row['floor_echo_median_us']:>11.0f}{row['floor_echo_p99_us']:>9.0f}"
+                     f"{row['echo_median_ratio']:>9.2f}{row['echo_p99_ratio']:>7.2f}"
+                     f"{row['deadline_misses']:>8}")
+    lines.append("the hop's parts, medians (us): " + "; ".join(
+        f"{row['period_s'] * 1e3:g} ms: " + ", ".join(
+            f"{name} {v:.0f}" for name, v in row["hop_parts_median_us"].items())
+        for row in r["latency"]))
     lines.append(f"lockstep: {r['lockstep_realtime_factor']:.2f}x real time on the graph "
                  f"({r['lockstep_wall_s']:.1f} s wall); in process {r['in_process_realtime_factor']:.1f}x")
     return "\n".join(lines)

@@ -5,13 +5,15 @@ import argparse
 from pathlib import Path
 
 from furuta_bringup.tables import TABLES as RUN_TABLES, defaults_yaml, parameters_markdown
+from furuta_bench.echo_params import ECHO_REPLY_TABLE, ECHO_SOURCE_TABLE
 from furuta_dashboard.dashboard_params import DASHBOARD_TABLE
 from furuta_cli.checks import writable_dir, writable_file
 from furuta_cli.verbs import SUMMARIES
 from furuta_cli.output import CliError, emit
 
-#: Every node's table: a run's nodes, and the dashboard.
-TABLES = {**RUN_TABLES, DASHBOARD_TABLE.node: DASHBOARD_TABLE}
+#: Every node's table: a run's nodes, the dashboard, the bench's echo floor.
+TABLES = {**RUN_TABLES, DASHBOARD_TABLE.node: DASHBOARD_TABLE,
+          ECHO_SOURCE_TABLE.node: ECHO_SOURCE_TABLE, ECHO_REPLY_TABLE.node: ECHO_REPLY_TABLE}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
