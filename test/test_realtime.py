@@ -84,3 +84,42 @@ def test_one_row_serves_every_loop_node():
     assert row.default == LOOP_PRIORITY and row.read_only
     with pytest.raises(Exception, match="realtime_priority"):
         PLANT_TABLE.resolve({"realtime_priority": 99})
+
+
+@pytest.mark.graph
+@pytest.mark.skipif(not FIFO_ALLOWED, reason="no sched_setscheduler on this system")
+def test_a_real_time_plant_runs_first_and_a_lockstep_one_does_not(tmp_path):
+    """The plant node as started by a run: in real time its process is under SCHED_FIFO at
+    its realtime_priority, every thread; in lockstep (paced by the controller, flat out)
+    it keeps the normal scheduler, or it would take the CPUs from everything else."""
+    import time
+    from conftest import next_domain
+    from furuta_common.processes import ProcessGroup, ros_environment
+    group = ProcessGroup(env=ros_environment(next_domain()), log_dir=tmp_path)
+    try:
+        procs = {mode: group.start(f"plant_{mode}", [
+            sys.executable, "-m", "furuta_sim.plant_node", "--ros-args", "-r",
+            f"__node:=plant_{mode}", "-p", f"clock_mode:={mode}"])
+            for mode in ("realtime", "lockstep")}
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not all(
+                "plant up" in (p.log_tail(20) or "") for p in procs.values()):
+            time.sleep(0.2)
+        logs = {m: p.log_tail(20) for m, p in procs.items()}
+        assert all("plant up" in log for log in logs.values()), logs
+        if "refused" in logs["realtime"]:
+            pytest.skip(f"this machine refuses SCHED_FIFO: {logs['realtime']}")
+
+        def policies(pid):
+            return {int(t): (os.sched_getscheduler(int(t)) & ~getattr(os, "SCHED_RESET_ON_FORK",
+                                                                         0),
+                             os.sched_getparam(int(t)).sched_priority)
+                    for t in os.listdir(f"/proc/{pid}/task")}
+        realtime_threads = policies(procs["realtime"].popen.pid)
+        lockstep_threads = policies(procs["lockstep"].popen.pid)
+        assert set(realtime_threads.values()) == {(os.SCHED_FIFO, LOOP_PRIORITY)}, \
+            realtime_threads
+        assert set(lockstep_threads.values()) == {(os.SCHED_OTHER, 0)}, lockstep_threads
+        assert f"SCHED_FIFO priority {LOOP_PRIORITY}" in logs["realtime"]
+    finally:
+        group.stop()
