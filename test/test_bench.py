@@ -69,3 +69,27 @@ def test_grid_lateness_is_measured_from_the_grid_not_from_a_late_sample():
     others = np.delete(lateness, 300)
     assert np.all(others >= 0) and np.max(np.abs(others - np.delete(jitter, 300)
                                                  + jitter.min())) < 3e-5
+
+
+def test_the_mujoco_model_of_the_comparison_is_the_same_pendulum():
+    """bench/mujoco_step.py times our plant against MuJoCo: only fair if MuJoCo's model is
+    the same pendulum. From a tilt under a varying command, 3 s: the states agree to 1e-6 of
+    the motion (both RK4 at 1 ms; they differ only by rounding); with plain g in MuJoCo (the
+    seed's d = l g (M + m/2) then not matched) they do not."""
+    import importlib.util
+    from pathlib import Path
+    import numpy as np
+    from furuta_sim.model import PendulumParameters
+    from furuta_sim.plant import Plant
+    path = Path(__file__).resolve().parents[1] / "bench" / "mujoco_step.py"
+    spec = importlib.util.spec_from_file_location("mujoco_step", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    p = PendulumParameters()
+    commands = 0.3 * np.sin(2 * np.pi * 0.7 * 0.01 * np.arange(300))
+    share = module.agreement(Plant(p, h=0.01, substeps=10), module.MujocoPlant(p, 0.01, 10),
+                             commands)
+    assert share < 1e-6, share
+    wrong = module.MujocoPlant(p, 0.01, 10)
+    wrong.model.opt.gravity[2] *= 0.5                  # the seed's d with plain g: not the same
+    assert module.agreement(Plant(p, h=0.01, substeps=10), wrong, commands) > 1e-2

@@ -110,9 +110,10 @@ def test_a_real_time_plant_runs_first_and_a_lockstep_one_does_not(tmp_path):
         if "refused" in logs["realtime"]:
             pytest.skip(f"this machine refuses SCHED_FIFO: {logs['realtime']}")
 
+        reset_flag = getattr(os, "SCHED_RESET_ON_FORK", 0)
+
         def policies(pid):
-            return {int(t): (os.sched_getscheduler(int(t)) & ~getattr(os, "SCHED_RESET_ON_FORK",
-                                                                         0),
+            return {int(t): (os.sched_getscheduler(int(t)) & ~reset_flag,
                              os.sched_getparam(int(t)).sched_priority)
                     for t in os.listdir(f"/proc/{pid}/task")}
         realtime_threads = policies(procs["realtime"].popen.pid)
