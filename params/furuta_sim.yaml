@@ -9,7 +9,7 @@
 # start_held: Start paused at t = 0 (real time: silent) until a hold release arrives on /furuta/sim/hold_until (read-only: set at start-up)
 # seed: Seed of the sensor noise generator range [0, 2147483647] (read-only: set at start-up)
 # realtime_priority: SCHED_FIFO priority every thread of the node's process takes at start, so that other programs cannot delay the loop (0: the normal scheduler). Needs CAP_SYS_NICE (root, or an rtprio limit); refused: a warning and the normal scheduler. Real time only: lockstep runs ignore it range [0, 98] (read-only: set at start-up)
-# timing_log: Real time: an .npz file the node writes when it stops, with each sample's tick, step and publish times and each command's arrival (furuta_common.loop_timing; furuta bench reads it); empty: nothing kept (read-only: set at start-up)
+# timing_log: An .npz file the node writes when it stops, with each sample's tick, step and publish times and each command's arrival (real time only) (furuta_common.loop_timing; furuta bench reads it); empty: nothing kept (read-only: set at start-up)
 # initial_state: Initial (theta, theta_dot, phi, phi_dot), used at start and by the reset service [rad, rad/s] range [-100, 100]
 # model.l: Pendulum length [m] range [0.001, 10] (read-only: set at start-up)
 # model.r: Arm length [m] range [0.001, 10] (read-only: set at start-up)

@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray
 
 from furuta_common import topics
 from furuta_common.loop_timing import LoopTiming
-from furuta_common.node_main import loop_priority, run_node
+from furuta_common.node_main import loop_priority, run_node, save_timing
 from furuta_common.qos import NEWEST_QOS, RECORD_QOS
 from furuta_common.ros_params import NodeParameters
 
@@ -62,12 +62,7 @@ class EchoSource(Node):
             self._timing.answered(msg.data[1], arrival)
 
     def destroy_node(self) -> None:
-        path = self.params["timing_log"]
-        if path:
-            try:
-                self._timing.save(path)
-            except OSError as exc:
-                self.get_logger().error(f"echo timing not written: {exc}")
+        save_timing(self, self._timing, self.params["timing_log"])
         super().destroy_node()
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from furuta_common.params import ParamSpec, ParamTable
+from furuta_common.loop_timing import timing_log_spec
 from furuta_common.realtime import priority_spec
 
 #: The floor's state and answer topics: beside the loop's, never on them.
@@ -14,9 +15,7 @@ ECHO_SOURCE_TABLE = ParamTable(
         ParamSpec("sample_period_s", 0.01, "Period of the states sent (the loop's h)", "s",
                   0.0005, 0.1, read_only=True),
         priority_spec(),
-        ParamSpec("timing_log", "", "An .npz file written when the node stops, with each "
-                  "state's and each answer's times (furuta_common.loop_timing); empty: none",
-                  read_only=True),
+        timing_log_spec("each state's and each answer's times"),
     ])
 
 #: The reply node's table: its priority only (it answers at once, nothing to tune).

@@ -148,9 +148,7 @@ def _timed_window(group: ProcessGroup, nodes: list[str], seconds: float) -> tupl
     wall clock (s), the window the figures are taken over; the group stopped after."""
     try:
         with GraphClient("furuta_bench") as client:
-            client.wait_for(lambda: group.failed() or set(nodes) <= {
-                n for n, _ in client.node.get_node_names_and_namespaces()}, 60.0,
-                f"nodes {nodes}")
+            client.wait_for_nodes(nodes, 60.0, unless=group.failed)
         for proc in group.failed():
             raise RuntimeError(f"{proc.name} exited: {proc.log_tail(5)}")
         time.sleep(_WARM_UP_S)
@@ -179,12 +177,19 @@ def floor_latency(period_s: float, seconds: float, work: Path, env: dict) -> dic
     if not timing.exists():
         raise RuntimeError(f"the echo source wrote no timing ({timing})")
     hop = hop_figures(timing, since_s=since, until_s=until)["hop_s"]
+    _, median_us, p99_us = _answered(hop, "the echo floor answered no state")
+    return {"floor_echo_median_us": median_us, "floor_echo_p99_us": p99_us,
+            "floor_unanswered": int(np.isnan(hop).sum())}
+
+
+def _answered(hop: np.ndarray, none: str) -> tuple[np.ndarray, float, float]:
+    """The answered samples' hops (s), their median and p99 (us); RuntimeError(``none``)
+    if no sample was answered."""
     answered = hop[np.isfinite(hop)]
     if answered.size == 0:
-        raise RuntimeError("the echo floor answered no state")
-    return {"floor_echo_median_us": float(np.median(answered) * 1e6),
-            "floor_echo_p99_us": float(np.percentile(answered, 99) * 1e6),
-            "floor_unanswered": int(np.isnan(hop).sum())}
+        raise RuntimeError(none)
+    return (answered, float(np.median(answered) * 1e6),
+            float(np.percentile(answered, 99) * 1e6))
 
 
 _SOURCE = "import sys; from furuta_bench.echo_floor import source_main; sys.exit(source_main())"
@@ -194,17 +199,14 @@ _REPLY = "import sys; from furuta_bench.echo_floor import reply_main; sys.exit(r
 def loop_figures(figures: dict, period_s: float) -> dict:
     """``furuta bench``'s row for one period from :func:`hop_figures`' arrays."""
     lateness, measured_period, skipped = grid_lateness(figures["stamps"], period_s)
-    hop = figures["hop_s"]
-    answered = hop[np.isfinite(hop)]
-    if answered.size == 0:
-        raise RuntimeError("no command answered any sample: the controller did not run")
+    answered, median_us, p99_us = _answered(
+        figures["hop_s"], "no command answered any sample: the controller did not run")
     out = {"period_s": period_s, "samples": int(lateness.size), **quantiles(lateness),
            "measured_period_s": measured_period, "skipped_ticks": skipped,
            # a sample answered late, or never, missed its deadline
            "deadline_misses": int(np.sum(answered > period_s)) + figures["unanswered"],
            "unanswered": figures["unanswered"],
-           "echo_median_us": float(np.median(answered) * 1e6),
-           "echo_p99_us": float(np.percentile(answered, 99) * 1e6),
+           "echo_median_us": median_us, "echo_p99_us": p99_us,
            "step_median_us": float(np.median(figures["step_s"]) * 1e6),
            "publish_median_us": float(np.median(figures["publish_s"]) * 1e6)}
     return out

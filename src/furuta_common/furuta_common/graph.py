@@ -122,9 +122,13 @@ class GraphClient:
         """A publisher on ``topic``."""
         return self.node.create_publisher(msg_type, topic, qos)
 
-    def wait_for_nodes(self, names: list[str], timeout_s: float = 20.0) -> None:
-        """Wait until every node in ``names`` is on the graph."""
+    def wait_for_nodes(self, names: list[str], timeout_s: float = 20.0, *,
+                       unless: Optional[Callable[[], bool]] = None) -> None:
+        """Wait until every node in ``names`` is on the graph, or ``unless()`` holds (the
+        processes meant to bring them have died: the caller says why)."""
         def present() -> bool:
+            if unless is not None and unless():
+                return True
             on_graph = {n for n, _ in self.node.get_node_names_and_namespaces()}
             return all(n in on_graph for n in names)
         self.wait_for(present, timeout_s, f"nodes {names}")

@@ -25,10 +25,20 @@ from typing import Optional, Union
 
 import numpy as np
 
+from .params import ParamSpec
+
 _SAMPLE_FIELDS = ("stamp", "tick_start", "stepped", "published")
 _ANSWER_FIELDS = ("answers", "arrival")
 #: A command answers the sample whose stamp is within this of its own (s).
 _MATCH_S = 1e-6
+
+
+def timing_log_spec(kept: str) -> ParamSpec:
+    """The ``timing_log`` row of a timed node's table (one definition for all); ``kept``
+    says what the node's file holds."""
+    return ParamSpec("timing_log", "", f"An .npz file the node writes when it stops, with "
+                     f"{kept} (furuta_common.loop_timing; furuta bench reads it); empty: "
+                     "nothing kept", read_only=True)
 
 
 class LoopTiming:

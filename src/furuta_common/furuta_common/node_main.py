@@ -10,6 +10,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.signals import uninstall_signal_handlers
 
+from .loop_timing import LoopTiming
 from .params import ParamError
 from .realtime import take_priority
 
@@ -25,6 +26,17 @@ def loop_priority(node: Node, priority: int, *, applies: bool = True) -> None:
         node.get_logger().warning(refused)
     else:
         node.get_logger().info(f"SCHED_FIFO priority {priority}")
+
+
+def save_timing(node: Node, timing: Optional[LoopTiming], path: str) -> None:
+    """Write ``timing`` to ``path`` when a node stops (nothing if either is unset); a
+    failure is logged, never raised: the node's shutdown goes on."""
+    if timing is None or not path:
+        return
+    try:
+        node.get_logger().info(f"loop timing written to {timing.save(path)}")
+    except OSError as exc:
+        node.get_logger().error(f"loop timing not written: {exc}")
 
 
 def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None) -> int:

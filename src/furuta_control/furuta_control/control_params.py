@@ -19,6 +19,7 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from furuta_common.params import ParamSpec, ParamTable
+from furuta_common.loop_timing import timing_log_spec
 from furuta_common.realtime import priority_spec
 from furuta_sim.linear import METHODS, discrete_model
 from furuta_sim.plant_params import pendulum_from_values, pendulum_rows
@@ -134,10 +135,8 @@ CONTROL_TABLE = ParamTable(
                   "zero-order hold or the seed's bilinear Phi with Gamma = B h", "",
                   choices=METHODS),
         priority_spec(),
-        ParamSpec("timing_log", "", "An .npz file the node writes when it stops, with each "
-                  "state's arrival in the callback, the control step done and the command out "
-                  "(furuta_common.loop_timing; furuta bench reads it); empty: nothing kept",
-                  read_only=True),
+        timing_log_spec("each state's arrival in the callback, the control step done and "
+                        "the command out"),
         *pendulum_rows(read_only=False),
         ParamSpec("lqr.Q", list(SEED_Q), "State weight Q, 4x4 row-major over (theta, "
                   "theta_dot, phi, phi_dot); symmetric positive semi-definite", "",

@@ -47,7 +47,7 @@ from std_srvs.srv import Trigger
 
 from furuta_common import msgs, topics
 from furuta_common.loop_timing import LoopTiming
-from furuta_common.node_main import loop_priority, run_node
+from furuta_common.node_main import loop_priority, run_node, save_timing
 from furuta_common.qos import CONTROL_QOS, LATCHED_QOS, NEWEST_QOS, RECORD_QOS, STATUS_QOS
 from furuta_common.ros_params import NodeParameters, SlowStep
 
@@ -114,8 +114,7 @@ class ControllerNode(Node):
         self.older_states = 0
         self._period = StreamPeriod(self.params["sample_period_s"])
         self._estimates: list[tuple[float, list[float]]] = []
-        timing_log = self.params["timing_log"]
-        self._timing = LoopTiming() if timing_log else None
+        self._timing = LoopTiming() if self.params["timing_log"] else None
         self._cmd_pub = self.create_publisher(Float64MultiArray, topics.COMMAND, RECORD_QOS)
         self._status_pub = self.create_publisher(Float64MultiArray, topics.CONTROLLER_STATUS,
                                                  STATUS_QOS)
@@ -135,11 +134,7 @@ class ControllerNode(Node):
     def destroy_node(self) -> None:
         if self.params.service is not None:
             self.params.service.close()
-        if self._timing is not None:
-            try:
-                self._timing.save(self.params["timing_log"])
-            except OSError as exc:
-                self.get_logger().error(f"timing not written: {exc}")
+        save_timing(self, self._timing, self.params["timing_log"])
         super().destroy_node()
 
     def _apply(self, config: ControllerConfig, changed: set[str]) -> None:

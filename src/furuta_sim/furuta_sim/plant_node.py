@@ -50,7 +50,7 @@ from std_srvs.srv import Trigger
 from furuta_common import msgs, topics
 from furuta_common.commands import CommandGate
 from furuta_common.loop_timing import LoopTiming
-from furuta_common.node_main import loop_priority, run_node
+from furuta_common.node_main import loop_priority, run_node, save_timing
 from furuta_common.qos import (CLOCK_QOS, CONTROL_QOS, LATCHED_QOS, NEWEST_QOS, RECORD_QOS,
                                STATUS_QOS)
 from furuta_common.ros_params import NodeParameters
@@ -222,12 +222,7 @@ class SimPlantNode(Node):
             self._step_and_publish()
 
     def destroy_node(self) -> None:
-        if self._timing is not None:
-            try:
-                path = self._timing.save(self.params["timing_log"])
-                self.get_logger().info(f"loop timing written to {path}")
-            except OSError as exc:
-                self.get_logger().error(f"loop timing not written: {exc}")
+        save_timing(self, self._timing, self.params["timing_log"])
         super().destroy_node()
 
     # ---------------------------------------------------------------- helpers

@@ -10,6 +10,7 @@ import math
 from typing import Any, Mapping, Optional
 
 from furuta_common.params import ParamSpec, ParamTable
+from furuta_common.loop_timing import timing_log_spec
 from furuta_common.realtime import priority_spec
 
 from .effects import (SEED_NOISE_SIGMA, Actuator, ArmSpring, Cogging, EndStops, JointFriction,
@@ -79,10 +80,8 @@ PLANT_TABLE = ParamTable(
         ParamSpec("seed", 0, "Seed of the sensor noise generator", "", 0, 2 ** 31 - 1,
                   read_only=True),
         priority_spec(),
-        ParamSpec("timing_log", "", "Real time: an .npz file the node writes when it stops, "
-                  "with each sample's tick, step and publish times and each command's arrival "
-                  "(furuta_common.loop_timing; furuta bench reads it); empty: nothing kept",
-                  read_only=True),
+        timing_log_spec("each sample's tick, step and publish times and each command's "
+                        "arrival (real time only)"),
         ParamSpec("initial_state", list(HANGING_AT_REST), "Initial (theta, theta_dot, phi, "
                   "phi_dot), used at start and by the reset service", "rad, rad/s",
                   -100.0, 100.0, length=4),

@@ -317,6 +317,14 @@ async function applyGroup(node, fs, reason) {
   }
 }
 
+// The line in place of a node's panel that says why it is not there (one per node).
+function sayWhyNoPanel(box, node, kind, text) {
+  let e = $(`error-${node}`);
+  if (!e) { e = document.createElement("div"); e.id = `error-${node}`; box.appendChild(e); }
+  e.className = `reason ${kind}`;
+  e.textContent = `${node}: ${text}`;
+}
+
 async function loadPanels() {
   const nodes = await api("/api/nodes");
   const box = $("panels");
@@ -330,27 +338,20 @@ async function loadPanels() {
   let missing = false;
   for (const node of configured) {
     if (state.panels[node]) continue;
-    const error = $(`error-${node}`);
     if (!onGraph.includes(node)) {
       // a graph starting shows its nodes one by one: wait for this one, and say so
-      const e = error || document.createElement("div");
-      e.id = `error-${node}`; e.className = "reason muted";
-      e.textContent = `${node}: not on the graph (yet); looking again every 2 s`;
-      if (!error) box.appendChild(e);
+      sayWhyNoPanel(box, node, "muted", "not on the graph (yet); looking again every 2 s");
       missing = true;
       continue;
     }
     const r = await api(`/api/params/${node}`);
     if (!r.ok) {
       // said, and asked again: a node just discovered may not answer yet
-      const e = error || document.createElement("div");
-      e.id = `error-${node}`; e.className = "reason refused";
-      e.textContent = `${node}: ${r.reason} (retrying)`;
-      if (!error) box.appendChild(e);
+      sayWhyNoPanel(box, node, "refused", `${r.reason} (retrying)`);
       missing = true;
       continue;
     }
-    if (error) error.remove();
+    $(`error-${node}`)?.remove();
     state.panels[node] = r.result;
     box.appendChild(buildPanel(node, r.result));
   }
